@@ -1,0 +1,1 @@
+from simreal.cli.main import main; import sys; sys.exit(main())

@@ -1,0 +1,65 @@
+"""The `simreal` command: one entry point whose subcommands live in the packages that own them.
+
+Each subcommand is a module with `add_arguments(parser)` and `run(args) -> int`. Modules are imported
+only when their subcommand runs, so `simreal status` does not pay for importing PyBullet.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# (words, module, one-line help). Two words make a group: `simreal worker sim`.
+SUBCOMMANDS: list[tuple[tuple[str, ...], str, str]] = [
+    (("broker",), "simreal.broker.cli", "run the trial broker (Zenoh router, queue, SQLite ledger)"),
+    (("status",), "simreal.broker.status_cli", "show workers and trial counts"),
+    (("trials",), "simreal.broker.trials_cli", "list, show, retry, abandon, export or submit trials"),
+    (("worker", "function"), "simreal.workers.function.cli", "serve trials of a two-fidelity test function"),
+    (("worker", "sim"), "simreal.workers.sim.cli", "serve simulation trials with PyBullet"),
+    (("worker", "robot"), "simreal.workers.robot.cli", "serve real trials on the robot over its serial port"),
+    (("fake-robot",), "simreal.workers.robot.fake_cli", "emulate the robot's CM730 and servos on a pseudo-terminal"),
+    (("trial",), "simreal.workers.trial_cli", "run one trial here, in simulation or on a robot"),
+    (("optimize",), "simreal.optimizer.daemon_cli", "run the MF-ES optimizer daemon for a study"),
+    (("run",), "simreal.cli.run", "run a whole study on this machine (broker, workers, fake robot, optimizer)"),
+    (("report",), "simreal.cli.report", "write the Markdown report and plots of a run"),
+    (("bench", "broker"), "simreal.broker.bench", "benchmark the broker's round trip"),
+    (("bench", "optimizer"), "simreal.optimizer.bench", "benchmark MF-ES sample efficiency and latency"),
+    (("bench", "sim"), "simreal.workers.sim.bench", "benchmark the simulation's speed"),
+    (("bench", "serial"), "simreal.workers.robot.bench", "benchmark the serial cycle against the fake robot"),
+]
+
+
+def _available(module: str) -> bool:
+    return importlib.util.find_spec(module) is not None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="simreal", description=__doc__.splitlines()[0])
+    top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    groups: dict[str, argparse._SubParsersAction] = {}
+    for words, module, help_text in SUBCOMMANDS:
+        if not _available(module):
+            continue
+        if len(words) == 1:
+            sub = top.add_parser(words[0], help=help_text, description=help_text)
+        else:
+            if words[0] not in groups:
+                group = top.add_parser(words[0], help=f"{words[0]} commands")
+                groups[words[0]] = group.add_subparsers(dest="subcommand", metavar="KIND", required=True)
+            sub = groups[words[0]].add_parser(words[1], help=help_text, description=help_text)
+        sub.set_defaults(_module=module)
+        importlib.import_module(module).add_arguments(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    module = importlib.import_module(args._module)
+    try:
+        return int(module.run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
