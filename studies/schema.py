@@ -1,0 +1,261 @@
+"""The study schema: TOML → a validated `Study`.
+
+Sections (all but `name`, `[task]` and `[parameters]` optional):
+
+    name = "ankle2d"
+    [task]            kind = "gait" (scenario = NAME) | "function" (function = "forrester" | "branin");
+                      any further keys travel to the workers with every trial (e.g. walk settings)
+    [parameters]      NAME = [low, high]  (one per parameter, low < high)
+    [fidelities.sim]  cost = w_sim (10), repeats = N (3), enabled = true
+    [fidelities.real] cost = w_real (50), repeats = 1, enabled = true
+    [model]           lengthscale_fraction l/x_range (1/8), alpha (0.25), sigma_sim, sigma_error,
+                      mean_sim, mean_error, noise_sim, noise_real (std), representers (50),
+                      hyperparameters = "fixed" | "fit"
+    [termination]     velocity v (0.9), threshold, min_iterations, max_iterations
+    [budget]          max_sim_trials, max_real_trials, max_cost (Σ w_i over told trials)
+    [safety]          max_fall_probability (0.2): no real trial where the sim fall model predicts more
+    [schedule]        sim_slots_extra (0): trials queued beyond the live sim workers
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+
+class StudyError(ValueError):
+    """A study file that cannot be run; the message names the offending key."""
+
+
+@dataclass(frozen=True)
+class Fidelity:
+    cost: float
+    repeats: int
+    enabled: bool
+
+
+@dataclass(frozen=True)
+class Model:
+    lengthscale_fraction: float = 0.125
+    alpha: float = 0.25
+    sigma_sim: float = 2.48
+    sigma_error: float = 2.07
+    mean_sim: float = 53.3502
+    mean_error: float = -37.1385
+    noise_sim: float = 0.1
+    noise_real: float = 0.2
+    representers: int = 50
+    hyperparameters: str = "fixed"
+
+
+@dataclass(frozen=True)
+class Termination:
+    velocity: float = 0.9
+    threshold: float = 0.05
+    min_iterations: int = 20
+    max_iterations: int = 150
+
+
+@dataclass(frozen=True)
+class Budget:
+    max_sim_trials: int | None = None
+    max_real_trials: int | None = None
+    max_cost: float | None = None
+
+
+@dataclass(frozen=True)
+class Study:
+    name: str
+    task: dict[str, Any]
+    bounds: dict[str, tuple[float, float]]
+    fidelities: dict[str, Fidelity]
+    model: Model = field(default_factory=Model)
+    termination: Termination = field(default_factory=Termination)
+    budget: Budget = field(default_factory=Budget)
+    max_fall_probability: float = 0.2
+    sim_slots_extra: int = 0
+    description: str = ""
+    source: str = ""  # the TOML text as read, stored with the run
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(self.bounds)
+
+    @property
+    def bounds_list(self) -> list[tuple[float, float]]:
+        return list(self.bounds.values())
+
+    @property
+    def costs(self) -> dict[str, float]:
+        return {name: f.cost for name, f in self.fidelities.items() if f.enabled}
+
+    def broker_spec(self) -> dict[str, Any]:
+        """What the broker keeps of the study and hands to workers with each trial."""
+        return {"bounds": {k: [lo, hi] for k, (lo, hi) in self.bounds.items()}, "task": dict(self.task)}
+
+
+_TOP_KEYS = {"name", "description", "task", "parameters", "fidelities", "model", "termination", "budget",
+             "safety", "schedule"}
+_FIDELITY_DEFAULTS = {"sim": Fidelity(10.0, 3, True), "real": Fidelity(50.0, 1, True)}
+
+
+def _check_keys(table: dict, allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise StudyError(f"unknown key '{where}{unknown[0]}' (allowed: {', '.join(sorted(allowed))})")
+
+
+def _number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False, integer: bool = False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise StudyError(f"{key} must be a number, not {value!r}")
+    if integer and not (isinstance(value, int) or float(value).is_integer()):
+        raise StudyError(f"{key} must be a whole number, not {value!r}")
+    if not math.isfinite(value):
+        raise StudyError(f"{key} must be finite, not {value!r}")
+    if positive and value <= 0:
+        raise StudyError(f"{key} must be > 0, not {value!r}")
+    if nonneg and value < 0:
+        raise StudyError(f"{key} must be ≥ 0, not {value!r}")
+    return int(value) if integer else float(value)
+
+
+def _table(data: dict, key: str) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise StudyError(f"[{key}] must be a table")
+    return value
+
+
+def _parse_task(data: dict) -> dict[str, Any]:
+    task = data.get("task")
+    if not isinstance(task, dict):
+        raise StudyError("[task] is required: kind = 'gait' with scenario = ..., or kind = 'function'")
+    kind = task.get("kind")
+    if kind == "gait":
+        if not isinstance(task.get("scenario"), str):
+            raise StudyError("task.scenario must name a gait scenario (e.g. 'ankle2d')")
+    elif kind == "function":
+        if task.get("function") not in ("forrester", "branin"):
+            raise StudyError(f"task.function must be 'forrester' or 'branin', not {task.get('function')!r}")
+    else:
+        raise StudyError(f"task.kind must be 'gait' or 'function', not {kind!r}")
+    return dict(task)
+
+
+def _parse_bounds(data: dict) -> dict[str, tuple[float, float]]:
+    params = data.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise StudyError("[parameters] is required: NAME = [low, high] for each parameter")
+    bounds = {}
+    for name, value in params.items():
+        key = f"parameters.{name}"
+        if not isinstance(value, list) or len(value) != 2:
+            raise StudyError(f"{key} must be [low, high], not {value!r}")
+        lo, hi = (_number(v, key) for v in value)
+        if not lo < hi:
+            raise StudyError(f"{key}: bounds reversed or empty ({lo} ≥ {hi}); write [low, high]")
+        bounds[name] = (lo, hi)
+    return bounds
+
+
+def _parse_fidelities(data: dict) -> dict[str, Fidelity]:
+    table = _table(data, "fidelities")
+    _check_keys(table, {"sim", "real"}, "fidelities.")
+    out = {}
+    for name, default in _FIDELITY_DEFAULTS.items():
+        sub = table.get(name, {})
+        if not isinstance(sub, dict):
+            raise StudyError(f"[fidelities.{name}] must be a table")
+        _check_keys(sub, {"cost", "repeats", "enabled"}, f"fidelities.{name}.")
+        enabled = sub.get("enabled", default.enabled)
+        if not isinstance(enabled, bool):
+            raise StudyError(f"fidelities.{name}.enabled must be true or false")
+        out[name] = Fidelity(
+            cost=_number(sub.get("cost", default.cost), f"fidelities.{name}.cost", positive=True),
+            repeats=_number(sub.get("repeats", default.repeats), f"fidelities.{name}.repeats",
+                            positive=True, integer=True),
+            enabled=enabled,
+        )
+    if not any(f.enabled for f in out.values()):
+        raise StudyError("fidelities: at least one of sim and real must be enabled")
+    return out
+
+
+def _parse_dataclass(cls, table: dict, section: str, checks: dict[str, dict]):
+    allowed = set(cls.__dataclass_fields__)
+    _check_keys(table, allowed, f"{section}.")
+    values = {}
+    for key, value in table.items():
+        opts = checks.get(key)
+        if opts is None:
+            values[key] = value
+        elif value is None:
+            values[key] = None
+        else:
+            values[key] = _number(value, f"{section}.{key}", **opts)
+    return cls(**values)
+
+
+def parse_study(text: str, source_name: str = "<study>") -> Study:
+    """Parse and validate a study's TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise StudyError(f"{source_name}: not valid TOML: {err}") from None
+    _check_keys(data, _TOP_KEYS, "")
+    name = data.get("name")
+    if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise StudyError(f"name must be a non-empty identifier (letters, digits, _ and -), not {name!r}")
+    pos, nonneg, posint = {"positive": True}, {"nonneg": True}, {"positive": True, "integer": True}
+    model = _parse_dataclass(Model, _table(data, "model"), "model", {
+        "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
+        "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_real": pos, "representers": posint})
+    if model.hyperparameters not in ("fixed", "fit"):
+        raise StudyError(f"model.hyperparameters must be 'fixed' or 'fit', not {model.hyperparameters!r}")
+    termination = _parse_dataclass(Termination, _table(data, "termination"), "termination", {
+        "velocity": pos, "threshold": nonneg, "min_iterations": {"nonneg": True, "integer": True},
+        "max_iterations": posint})
+    if not termination.velocity < 1:
+        raise StudyError(f"termination.velocity must be in (0, 1), not {termination.velocity}")
+    if termination.min_iterations > termination.max_iterations:
+        raise StudyError("termination.min_iterations must not exceed termination.max_iterations")
+    budget = _parse_dataclass(Budget, _table(data, "budget"), "budget", {
+        "max_sim_trials": {"nonneg": True, "integer": True}, "max_real_trials": {"nonneg": True, "integer": True},
+        "max_cost": pos})
+    safety = _table(data, "safety")
+    _check_keys(safety, {"max_fall_probability"}, "safety.")
+    max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
+    if max_fall > 1:
+        raise StudyError(f"safety.max_fall_probability must be in [0, 1], not {max_fall}")
+    schedule = _table(data, "schedule")
+    _check_keys(schedule, {"sim_slots_extra"}, "schedule.")
+    extra = _number(schedule.get("sim_slots_extra", 0), "schedule.sim_slots_extra", nonneg=True, integer=True)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise StudyError("description must be a string")
+    return Study(name=name, task=_parse_task(data), bounds=_parse_bounds(data),
+                 fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
+                 max_fall_probability=max_fall, sim_slots_extra=extra, description=description, source=text)
+
+
+def shipped_studies() -> list[str]:
+    """Names of the studies that ship with simreal."""
+    return sorted(p.name[:-5] for p in resources.files("simreal.studies").iterdir() if p.name.endswith(".toml"))
+
+
+def load_study(name_or_path: str | Path) -> Study:
+    """Load a study by path (anything with a / or ending in .toml) or by the name of a shipped study."""
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    if text_name.endswith(".toml") or "/" in text_name or path.exists():
+        if not path.is_file():
+            raise StudyError(f"no study file at {path}")
+        return parse_study(path.read_text(), str(path))
+    resource = resources.files("simreal.studies") / f"{text_name}.toml"
+    if not resource.is_file():
+        raise StudyError(f"unknown study {text_name!r}: shipped studies are {', '.join(shipped_studies())};"
+                         " or give a path to a .toml file")
+    return parse_study(resource.read_text(), f"{text_name}.toml")

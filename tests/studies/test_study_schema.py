@@ -1,0 +1,70 @@
+"""Study files: shipped ones load; bad ones get an error that names the key."""
+import pytest
+
+from simreal.studies import StudyError, load_study, parse_study, shipped_studies
+
+BASE = """
+name = "t"
+[task]
+kind = "function"
+function = "forrester"
+[parameters]
+x1 = [0.0, 1.0]
+"""
+
+
+def test_every_shipped_study_loads():
+    names = shipped_studies()
+    assert "forrester" in names
+    for name in names:
+        study = load_study(name)
+        assert study.name == name
+        assert all(lo < hi for lo, hi in study.bounds.values())
+
+
+def test_defaults_are_the_papers():
+    study = parse_study(BASE)
+    assert study.fidelities["sim"].cost == 10.0 and study.fidelities["real"].cost == 50.0
+    assert study.model.lengthscale_fraction == 0.125 and study.model.alpha == 0.25
+    assert (study.model.mean_sim, study.model.mean_error) == (53.3502, -37.1385)
+    assert study.termination.velocity == 0.9
+
+
+def test_a_study_file_by_path(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_text(BASE.replace('"t"', '"mine"'))
+    assert load_study(path).name == "mine"
+    assert load_study(str(path)).bounds == {"x1": (0.0, 1.0)}
+
+
+@pytest.mark.parametrize(
+    "extra, key",
+    [
+        ("[model]\nlenghtscale_fraction = 0.2\n", "model.lenghtscale_fraction"),
+        ("[fidelities.sim]\ncost = -1\n", "fidelities.sim.cost"),
+        ("[fidelities.real]\ncost = 0\n", "fidelities.real.cost"),
+        ("[fidelities.lab]\ncost = 3\n", "fidelities.lab"),
+        ("colour = 'red'\n", "colour"),
+        ("[termination]\nvelocity = 1.5\n", "termination.velocity"),
+        ("[safety]\nmax_fall_probability = 2\n", "safety.max_fall_probability"),
+        ("[fidelities.sim]\nrepeats = 2.5\n", "fidelities.sim.repeats"),
+    ],
+)
+def test_bad_keys_and_values_are_named(extra, key):
+    with pytest.raises(StudyError, match=key.replace(".", r"\.")):
+        parse_study(BASE + extra)
+
+
+def test_reversed_bounds_are_named():
+    with pytest.raises(StudyError, match=r"parameters\.x1: bounds reversed"):
+        parse_study(BASE.replace("[0.0, 1.0]", "[1.0, 0.0]"))
+
+
+def test_unknown_study_name_lists_the_shipped_ones():
+    with pytest.raises(StudyError, match="forrester"):
+        load_study("no_such_study")
+
+
+def test_invalid_toml_is_reported():
+    with pytest.raises(StudyError, match="not valid TOML"):
+        parse_study("name = \n")
