@@ -1,0 +1,58 @@
+"""Fused angles of a trunk orientation (Allgeuer & Behnke, "Fused Angles", IROS 2015; REFERENCE.md §5).
+
+For a unit quaternion q = (w, x, y, z) that rotates body → world, with R its rotation matrix:
+
+    fused pitch  θ = asin(−R₃₁) = asin(2(wy − xz))
+    fused roll   φ = asin(R₃₂)  = asin(2(wx + yz))
+    hemisphere   h = (R₃₃ ≥ 0),  R₃₃ = w² − x² − y² + z²   (True: the trunk is upright, z up)
+    fused yaw    ψ = wrap(2·atan2(z, w)) ∈ (−π, π]
+
+θ equals the ZYX Euler pitch; φ is *not* the Euler roll (it is the angle of the body's y axis to the
+horizontal plane). The asin arguments are clamped to [−1, 1] against rounding. Every function accepts
+any leading shape: q has shape (..., 4), the results have shape (...).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+
+class FusedAngles(NamedTuple):
+    pitch: np.ndarray | float  # θ, rad, positive = leaning forward (rotation about +y)
+    roll: np.ndarray | float  # φ, rad, positive = leaning to the right (rotation about +x)
+    yaw: np.ndarray | float  # ψ, rad
+    hemisphere: np.ndarray | bool  # True when R₃₃ ≥ 0
+
+
+def _components(q: np.ndarray) -> tuple[np.ndarray, ...]:
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"a quaternion (w, x, y, z) needs a last axis of length 4, got shape {q.shape}")
+    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(norm < 1e-9):
+        raise ValueError("zero quaternion has no orientation")
+    q = q / norm
+    return q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+
+
+def _out(value: np.ndarray) -> np.ndarray | float:
+    return float(value) if np.ndim(value) == 0 else value
+
+
+def fused_angles(q: np.ndarray) -> FusedAngles:
+    """Fused pitch, roll, yaw and hemisphere of q = (w, x, y, z) (shape (..., 4))."""
+    w, x, y, z = _components(q)
+    pitch = np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
+    roll = np.arcsin(np.clip(2.0 * (w * x + y * z), -1.0, 1.0))
+    yaw = 2.0 * np.arctan2(z, w)
+    yaw = np.where(yaw > np.pi, yaw - 2 * np.pi, np.where(yaw <= -np.pi, yaw + 2 * np.pi, yaw))
+    hemisphere = (w * w - x * x - y * y + z * z) >= 0.0
+    return FusedAngles(_out(pitch), _out(roll), _out(yaw), bool(hemisphere) if np.ndim(hemisphere) == 0
+                       else hemisphere)
+
+
+def xyzw_to_wxyz(q_xyzw: np.ndarray) -> np.ndarray:
+    """Reorder PyBullet's [x, y, z, w] quaternion to (w, x, y, z)."""
+    q = np.asarray(q_xyzw, dtype=float)
+    return np.concatenate([q[..., 3:4], q[..., 0:3]], axis=-1)
