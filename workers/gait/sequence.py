@@ -1,0 +1,41 @@
+"""The paper's walking sequence: walk on the spot for `on_spot_s` (3 s), then forward at `forward_speed`
+for `forward_s`; the velocity command at time t is
+
+    v(t) = (0, 0, 0)                  for t < on_spot_s
+    v(t) = (forward_speed, 0, 0)      for on_spot_s ≤ t < on_spot_s + forward_s
+
+The gait's acceleration limit smooths the step change. The paper walked at 0.3 m/s; our model's
+shipped default `DEFAULT_FORWARD_SPEED` is the fastest it sustains reliably (see the report / README).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+DEFAULT_FORWARD_SPEED = 0.2  # m/s; measured, see tests/sim/test_pybullet_plant.py
+DEFAULT_ON_SPOT_S = 3.0
+DEFAULT_FORWARD_S = 7.0
+
+
+@dataclass(frozen=True)
+class WalkSequence:
+    on_spot_s: float = DEFAULT_ON_SPOT_S
+    forward_speed: float = DEFAULT_FORWARD_SPEED
+    forward_s: float = DEFAULT_FORWARD_S
+
+    def __post_init__(self) -> None:
+        if self.on_spot_s < 0 or self.forward_s < 0:
+            raise ValueError("on_spot_s and forward_s must be ≥ 0")
+
+    @property
+    def duration(self) -> float:
+        """Total length of the sequence (s)."""
+        return self.on_spot_s + self.forward_s
+
+    def command(self, t: float) -> tuple[float, float, float]:
+        """Velocity command (v_x m/s, v_y m/s, v_yaw rad/s) at time t (s) since the sequence started."""
+        if self.on_spot_s <= t < self.duration:
+            return (self.forward_speed, 0.0, 0.0)
+        return (0.0, 0.0, 0.0)
+
+    def is_done(self, t: float) -> bool:
+        return t >= self.duration
