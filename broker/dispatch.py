@@ -1,0 +1,598 @@
+"""The broker's dispatch and lease logic as a pure state machine: events in, instructions out.
+
+No I/O and no clock: every event carries its time `now`, and the shell (`server.py`) turns the
+instructions into SQLite writes (`Persist`, `PersistStudy`, `Log`, committed together) and Zenoh
+replies (`Reply`, sent only after that commit). The same shape as Dask's worker state machine.
+
+Rules (DESIGN.md, "One trial's way" and its failure paths):
+- Workers pull (`next`); the oldest queued trial of the highest priority for their fidelity is leased
+  to them: attempt n+1, deadline now + `lease`. A pull with nothing queued is held for up to its `wait`.
+- A heartbeat from the lease holder extends the deadline to now + `lease`.
+- A lease that expires, a liveliness DELETE of its worker, or a new pull from the same worker (a worker
+  runs one trial at a time, so it has given the old one up) loses the attempt: a sim trial is requeued
+  up to `max_attempts`, then `failed` with its reasons; a real trial becomes `interrupted` and waits
+  for an operator's retry or abandon. A DELETE is only a hint for a real trial (REFERENCE.md §9: router
+  restarts re-declare tokens): it shortens the lease to `death_grace` instead of ending it.
+- The first result of a trial is recorded; copies for a finished trial are acknowledged and ignored;
+  a result from an attempt that does not hold the lease while another does is refused.
+- The `real` pool takes one worker at a time; a second one is refused with the first one's name.
+"""
+from __future__ import annotations
+
+import heapq
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+from simreal.protocol.messages import FINISHED_STATES
+
+MAX_PAGE = 500
+
+
+# ---------------------------------------------------------------- events
+@dataclass(frozen=True)
+class Request:
+    """An RPC request (already validated by the protocol) whose reply goes to `handle`."""
+    op: str
+    body: dict
+    handle: int
+    now: float
+
+
+@dataclass(frozen=True)
+class WorkerAlive:
+    fidelity: str
+    worker: str
+    now: float
+
+
+@dataclass(frozen=True)
+class WorkerGone:
+    fidelity: str
+    worker: str
+    now: float
+
+
+@dataclass(frozen=True)
+class Tick:
+    now: float
+
+
+Event = Request | WorkerAlive | WorkerGone | Tick
+
+
+# ---------------------------------------------------------------- instructions
+@dataclass(frozen=True)
+class Persist:
+    row: dict  # the trial's full record, to upsert
+
+
+@dataclass(frozen=True)
+class PersistStudy:
+    name: str
+    spec: dict
+    created: float
+
+
+@dataclass(frozen=True)
+class Log:
+    trial_id: str | None
+    kind: str
+    detail: dict
+    time: float
+
+
+@dataclass(frozen=True)
+class Reply:
+    handle: int
+    body: dict  # {"ok": True, ...} or {"ok": False, "code": ..., "error": ...}
+
+
+Instruction = Persist | PersistStudy | Log | Reply
+
+
+def _error(handle: int, code: str, text: str) -> Reply:
+    return Reply(handle, {"ok": False, "code": code, "error": text})
+
+
+# ---------------------------------------------------------------- state
+@dataclass
+class Trial:
+    trial_id: str
+    study: str
+    fidelity: str
+    params: dict[str, float]
+    repeats: int
+    seed: int
+    priority: int
+    state: str
+    created: float
+    seq: int  # submission order: oldest first within a priority
+    attempts: list[dict[str, Any]] = field(default_factory=list)
+    cost: float | None = None
+    costs: list[float] | None = None
+    fell: bool | None = None
+    components: dict[str, float] | None = None
+    reasons: list[str] = field(default_factory=list)
+    finished: float | None = None
+    finish_seq: int = 0
+    duration: float | None = None
+
+    def record(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "seq"} | {"attempts": [dict(a) for a in self.attempts],
+                                                                       "reasons": list(self.reasons)}
+
+
+@dataclass
+class Lease:
+    worker: str
+    attempt: int
+    deadline: float
+
+
+@dataclass
+class Worker:
+    name: str
+    fidelity: str
+    alive: bool = False  # holds a liveliness token (as last seen by the broker)
+    last_seen: float = 0.0
+    current: str | None = None
+    progress: float = 0.0
+    message: str | None = None
+    host: str | None = None
+    pid: int | None = None
+
+
+@dataclass
+class Pending:
+    """A held long-poll: a pull, a wait for one trial, or a wait for a study's next finishes."""
+    handle: int
+    deadline: float
+    worker: str | None = None
+    trial_id: str | None = None
+    study: str | None = None
+    after: int = 0
+    since: float | None = None
+
+
+class Dispatch:
+    def __init__(self, lease: float = 3.0, max_attempts: int = 3, death_grace: float = 1.0,
+                 presence: float = 3.0) -> None:
+        self.lease_s = lease
+        self.max_attempts = max_attempts
+        self.death_grace = death_grace
+        self.presence = presence  # a worker seen this recently counts as present without a token
+        self.studies: dict[str, dict] = {}
+        self.trials: dict[str, Trial] = {}
+        self.by_study: dict[str, list[Trial]] = {}
+        self.leases: dict[str, Lease] = {}
+        self.workers: dict[str, Worker] = {}
+        self.real_holder: str | None = None
+        self.finish_seq = 0
+        self._seq = 0
+        self._queues: dict[str, list[tuple[int, int, int, str]]] = {"sim": [], "real": []}
+        self._qtoken: dict[str, int] = {}
+        self._pulls: dict[str, list[Pending]] = {"sim": [], "real": []}
+        self._waits: dict[str, list[Pending]] = {}
+        self._study_waits: dict[str, list[Pending]] = {}
+        self._out: list[Instruction] = []
+
+    # ------------------------------------------------------------ restore
+    def load(self, studies: dict[str, dict], trials: list[Trial], now: float) -> None:
+        """Rebuild from the ledger. Running trials keep their last attempt's worker and get a fresh
+        lease (plus grace), so that workers can reconnect, heartbeat and redeliver their results."""
+        self.studies = dict(studies)
+        for trial in sorted(trials, key=lambda t: t.seq):
+            self._add(trial)
+            self.finish_seq = max(self.finish_seq, trial.finish_seq)
+            if trial.state == "queued":
+                self._push(trial)
+            elif trial.state == "running" and trial.attempts:
+                last = trial.attempts[-1]
+                self.leases[trial.trial_id] = Lease(last["worker"], last["attempt"], now + self.lease_s + 2.0)
+
+    def _add(self, trial: Trial) -> None:
+        self.trials[trial.trial_id] = trial
+        self.by_study.setdefault(trial.study, []).append(trial)
+        self._seq = max(self._seq, trial.seq)
+
+    # ------------------------------------------------------------ entry point
+    def handle(self, event: Event) -> list[Instruction]:
+        self._out = []
+        if isinstance(event, Request):
+            getattr(self, f"_op_{event.op}")(event.body, event.handle, event.now)
+        elif isinstance(event, WorkerAlive):
+            self._alive(event)
+        elif isinstance(event, WorkerGone):
+            self._gone(event)
+        elif isinstance(event, Tick):
+            self._tick(event.now)
+        out, self._out = self._out, []
+        return out
+
+    # ------------------------------------------------------------ helpers
+    def _emit(self, *instructions: Instruction) -> None:
+        self._out.extend(instructions)
+
+    def _log(self, trial_id: str | None, kind: str, now: float, **detail: Any) -> None:
+        self._emit(Log(trial_id, kind, detail, now))
+
+    def _persist(self, trial: Trial) -> None:
+        self._emit(Persist(trial.record() | {"seq": trial.seq}))
+
+    def _push(self, trial: Trial) -> None:
+        token = self._qtoken.get(trial.trial_id, 0) + 1
+        self._qtoken[trial.trial_id] = token
+        heapq.heappush(self._queues[trial.fidelity], (-trial.priority, trial.seq, token, trial.trial_id))
+
+    def _pop(self, fidelity: str) -> Trial | None:
+        queue = self._queues[fidelity]
+        while queue:
+            _, _, token, trial_id = heapq.heappop(queue)
+            trial = self.trials[trial_id]
+            if trial.state == "queued" and self._qtoken.get(trial_id) == token:
+                return trial
+        return None
+
+    def _worker(self, name: str, fidelity: str, now: float) -> Worker:
+        worker = self.workers.get(name)
+        if worker is None:
+            worker = self.workers[name] = Worker(name, fidelity)
+        worker.fidelity = fidelity
+        worker.last_seen = now
+        return worker
+
+    def _present(self, name: str, now: float) -> bool:
+        worker = self.workers.get(name)
+        return worker is not None and (worker.alive or now - worker.last_seen < self.presence)
+
+    def _claim_real(self, name: str, handle: int, now: float) -> bool:
+        """Give the robot slot to `name` unless another present worker holds it (then refuse)."""
+        holder = self.real_holder
+        if holder is not None and holder != name and self._present(holder, now):
+            info = self.workers[holder]
+            where = f" on {info.host} (pid {info.pid})" if info.host else ""
+            self._emit(_error(handle, "refused", f"the real pool takes one robot worker and {holder!r}{where} "
+                                                 f"already holds it; stop it first"))
+            self._log(None, "refused", now, worker=name, holder=holder)
+            return False
+        self.real_holder = name
+        return True
+
+    def _assignment(self, trial: Trial, attempt: int) -> dict:
+        spec = self.studies[trial.study]
+        return {"trial_id": trial.trial_id, "study": trial.study, "fidelity": trial.fidelity, "attempt": attempt,
+                "params": trial.params, "bounds": spec["bounds"], "repeats": trial.repeats, "seed": trial.seed,
+                "task": spec.get("task", {}), "lease": self.lease_s}
+
+    def _lease(self, trial: Trial, worker: Worker, handle: int, now: float) -> None:
+        attempt = len(trial.attempts) + 1
+        trial.attempts.append({"worker": worker.name, "attempt": attempt, "started": now, "ended": None,
+                               "outcome": None})
+        trial.state = "running"
+        self.leases[trial.trial_id] = Lease(worker.name, attempt, now + self.lease_s)
+        worker.current, worker.progress, worker.message = trial.trial_id, 0.0, None
+        self._persist(trial)
+        self._log(trial.trial_id, "leased", now, worker=worker.name, attempt=attempt)
+        self._emit(Reply(handle, {"ok": True, "assignment": self._assignment(trial, attempt)}))
+
+    def _dispatch(self, fidelity: str, now: float) -> None:
+        """Hand queued trials to held pulls."""
+        pulls = self._pulls[fidelity]
+        while pulls:
+            trial = self._pop(fidelity)
+            if trial is None:
+                return
+            pull = pulls.pop(0)
+            self._lease(trial, self.workers[pull.worker], pull.handle, now)
+
+    def _close_attempt(self, trial: Trial, attempt: int, outcome: str, now: float) -> None:
+        for entry in trial.attempts:
+            if entry["attempt"] == attempt and entry["ended"] is None:
+                entry["ended"], entry["outcome"] = now, outcome
+        lease = self.leases.pop(trial.trial_id, None)
+        if lease is not None:
+            holder = self.workers.get(lease.worker)
+            if holder is not None and holder.current == trial.trial_id:
+                holder.current = None
+
+    def _finish(self, trial: Trial, state: str, now: float) -> None:
+        trial.state, trial.finished = state, now
+        self.finish_seq += 1
+        trial.finish_seq = self.finish_seq
+        self._persist(trial)
+        self._log(trial.trial_id, state, now, attempt=len(trial.attempts))
+        record = trial.record()
+        for wait in self._waits.pop(trial.trial_id, []):
+            self._emit(Reply(wait.handle, {"ok": True, "record": record}))
+        keep = []
+        for wait in self._study_waits.get(trial.study, []):
+            if wait.since is None or now > wait.since:
+                self._emit(Reply(wait.handle, {"ok": True, "records": [record], "more": False}))
+            else:
+                keep.append(wait)
+        self._study_waits[trial.study] = keep
+
+    def _lose(self, trial: Trial, reason: str, now: float) -> None:
+        """The current attempt is gone without a result: requeue (sim, within the bound), else fail;
+        a real trial is never re-run by itself."""
+        lease = self.leases.get(trial.trial_id)
+        attempt = lease.attempt if lease else len(trial.attempts)
+        worker = lease.worker if lease else "?"
+        self._close_attempt(trial, attempt, f"lost: {reason}", now)
+        trial.reasons.append(f"attempt {attempt} on {worker}: {reason}")
+        if trial.fidelity == "real":
+            self._finish(trial, "interrupted", now)
+        elif len(trial.attempts) >= self.max_attempts:
+            self._finish(trial, "failed", now)
+        else:
+            trial.state = "queued"
+            self._persist(trial)
+            self._log(trial.trial_id, "requeued", now, worker=worker, attempt=attempt, reason=reason)
+            self._push(trial)
+            self._dispatch(trial.fidelity, now)
+
+    # ------------------------------------------------------------ liveness
+    def _alive(self, event: WorkerAlive) -> None:
+        worker = self._worker(event.worker, event.fidelity, event.now)
+        worker.alive = True
+
+    def _gone(self, event: WorkerGone) -> None:
+        worker = self.workers.get(event.worker)
+        if worker is None:
+            return
+        worker.alive = False
+        worker.last_seen = min(worker.last_seen, event.now - self.presence)
+        if self.real_holder == event.worker:
+            self.real_holder = None
+        self._pulls[worker.fidelity] = [p for p in self._pulls[worker.fidelity] if p.worker != event.worker]
+        for trial_id, lease in list(self.leases.items()):
+            if lease.worker != event.worker:
+                continue
+            trial = self.trials[trial_id]
+            if trial.fidelity == "real":
+                lease.deadline = min(lease.deadline, event.now + self.death_grace)
+            else:
+                self._log(trial_id, "worker_gone", event.now, worker=event.worker)
+                self._lose(trial, f"worker {event.worker} is gone (liveliness token deleted)", event.now)
+
+    def _tick(self, now: float) -> None:
+        for trial_id, lease in list(self.leases.items()):
+            if lease.deadline < now:
+                self._log(trial_id, "lease_expired", now, worker=lease.worker, attempt=lease.attempt)
+                self._lose(self.trials[trial_id], f"lease expired (no heartbeat from {lease.worker})", now)
+        for fidelity, pulls in self._pulls.items():
+            for pull in [p for p in pulls if p.deadline <= now]:
+                pulls.remove(pull)
+                self._emit(Reply(pull.handle, {"ok": True, "assignment": None}))
+        for trial_id, waits in list(self._waits.items()):
+            for wait in [w for w in waits if w.deadline <= now]:
+                waits.remove(wait)
+                self._emit(Reply(wait.handle, {"ok": True, "record": self.trials[trial_id].record()}))
+            if not waits:
+                del self._waits[trial_id]
+        for study, waits in self._study_waits.items():
+            for wait in [w for w in waits if w.deadline <= now]:
+                waits.remove(wait)
+                self._emit(Reply(wait.handle, {"ok": True, "records": [], "more": False}))
+
+    # ------------------------------------------------------------ studies and submission
+    def _op_create_study(self, body: dict, handle: int, now: float) -> None:
+        name, spec = body["study"], body["spec"]
+        old = self.studies.get(name)
+        if old is not None:
+            if json.dumps(old, sort_keys=True) == json.dumps(spec, sort_keys=True):
+                self._emit(Reply(handle, {"ok": True, "created": False}))
+            else:
+                self._emit(_error(handle, "conflict", f"study {name!r} exists with a different spec"))
+            return
+        self.studies[name] = spec
+        self._emit(PersistStudy(name, spec, now))
+        self._log(None, "study_created", now, study=name)
+        self._emit(Reply(handle, {"ok": True, "created": True}))
+
+    def _op_submit(self, body: dict, handle: int, now: float) -> None:
+        spec = self.studies.get(body["study"])
+        if spec is None:
+            self._emit(_error(handle, "unknown_study", f"unknown study {body['study']!r}; create it first"))
+            return
+        bounds, params = spec["bounds"], body["params"]
+        if set(params) != set(bounds):
+            self._emit(_error(handle, "invalid", f"params {sorted(params)} do not match the study's parameters "
+                                                 f"{sorted(bounds)}"))
+            return
+        for key, value in params.items():
+            lo, hi = bounds[key]
+            if not lo <= value <= hi:
+                self._emit(_error(handle, "invalid", f"param {key}={value} is outside the study's bounds [{lo}, {hi}]"))
+                return
+        old = self.trials.get(body["trial_id"])
+        if old is not None:
+            same = all(getattr(old, k) == body[k] for k in ("study", "fidelity", "params", "repeats", "seed", "priority"))
+            if same:  # a resubmission after a lost reply
+                self._emit(Reply(handle, {"ok": True, "trial_id": old.trial_id, "existing": True}))
+            else:
+                self._emit(_error(handle, "conflict", f"trial {old.trial_id!r} exists with different content"))
+            return
+        self._seq += 1
+        trial = Trial(body["trial_id"], body["study"], body["fidelity"], dict(params), body["repeats"], body["seed"],
+                      body["priority"], "queued", now, self._seq)
+        self._add(trial)
+        self._persist(trial)
+        self._log(trial.trial_id, "submitted", now, fidelity=trial.fidelity)
+        self._emit(Reply(handle, {"ok": True, "trial_id": trial.trial_id, "existing": False}))
+        self._push(trial)
+        self._dispatch(trial.fidelity, now)
+
+    # ------------------------------------------------------------ the worker's side
+    def _op_hello(self, body: dict, handle: int, now: float) -> None:
+        if body["fidelity"] == "real" and not self._claim_real(body["worker"], handle, now):
+            return
+        worker = self._worker(body["worker"], body["fidelity"], now)
+        worker.host, worker.pid = body["host"], body["pid"]
+        self._emit(Reply(handle, {"ok": True, "lease": self.lease_s}))
+
+    def _op_next(self, body: dict, handle: int, now: float) -> None:
+        name, fidelity = body["worker"], body["fidelity"]
+        if fidelity == "real" and not self._claim_real(name, handle, now):
+            return
+        worker = self._worker(name, fidelity, now)
+        for trial_id, lease in list(self.leases.items()):
+            if lease.worker == name:  # one trial at a time: a worker that pulls has given this one up
+                self._lose(self.trials[trial_id], f"worker {name} pulled again without delivering", now)
+        for pull in [p for p in self._pulls[fidelity] if p.worker == name]:
+            self._pulls[fidelity].remove(pull)
+            self._emit(Reply(pull.handle, {"ok": True, "assignment": None}))
+        trial = self._pop(fidelity)
+        if trial is not None:
+            self._lease(trial, worker, handle, now)
+        elif body["wait"] > 0:
+            self._pulls[fidelity].append(Pending(handle, now + body["wait"], worker=name))
+        else:
+            self._emit(Reply(handle, {"ok": True, "assignment": None}))
+
+    def _holds(self, body: dict) -> bool:
+        lease = self.leases.get(body["trial_id"])
+        return lease is not None and lease.worker == body["worker"] and lease.attempt == body["attempt"]
+
+    def _op_heartbeat(self, body: dict, handle: int, now: float) -> None:
+        worker = self._worker(body["worker"], body["fidelity"], now)
+        if self._holds(body):
+            self.leases[body["trial_id"]].deadline = now + self.lease_s
+            worker.current, worker.progress, worker.message = body["trial_id"], body["progress"], body["message"]
+            self._emit(Reply(handle, {"ok": True, "cancel": False}))
+        else:
+            self._emit(Reply(handle, {"ok": True, "cancel": True}))
+
+    def _deliverable(self, body: dict, handle: int, now: float) -> Trial | None:
+        """The trial a result or failure may be recorded for, or None after replying why not."""
+        trial = self.trials.get(body["trial_id"])
+        if trial is None:
+            self._emit(_error(handle, "unknown_trial", f"unknown trial {body['trial_id']!r}"))
+            return None
+        mine = any(a["worker"] == body["worker"] and a["attempt"] == body["attempt"] for a in trial.attempts)
+        if trial.state in FINISHED_STATES and not (trial.state == "interrupted" and mine
+                                                   and body["attempt"] == len(trial.attempts)):
+            self._log(trial.trial_id, "duplicate", now, worker=body["worker"], attempt=body["attempt"])
+            self._emit(Reply(handle, {"ok": True, "recorded": False, "state": trial.state}))
+            return None
+        if self._holds(body) or (mine and trial.trial_id not in self.leases):
+            return trial
+        lease = self.leases.get(trial.trial_id)
+        holder = f"leased to {lease.worker} (attempt {lease.attempt})" if lease else "not leased to it"
+        self._emit(_error(handle, "conflict", f"trial {trial.trial_id!r} is {holder}, not to "
+                                              f"{body['worker']} (attempt {body['attempt']})"))
+        return None
+
+    def _op_result(self, body: dict, handle: int, now: float) -> None:
+        trial = self._deliverable(body, handle, now)
+        if trial is None:
+            return
+        self._close_attempt(trial, body["attempt"], "done", now)
+        trial.cost, trial.costs, trial.fell = body["cost"], body["costs"], body["fell"]
+        trial.components, trial.duration = body["components"], body["duration"]
+        self._finish(trial, "done", now)
+        self._emit(Reply(handle, {"ok": True, "recorded": True, "state": "done"}))
+
+    def _op_failure(self, body: dict, handle: int, now: float) -> None:
+        trial = self._deliverable(body, handle, now)
+        if trial is None:
+            return
+        kind = "interrupted" if body["interrupted"] else "failed"
+        self._close_attempt(trial, body["attempt"], f"{kind}: {body['reason']}", now)
+        trial.reasons.append(f"attempt {body['attempt']} on {body['worker']}: {body['reason']}")
+        if trial.fidelity == "real":
+            self._finish(trial, kind, now)
+        elif len(trial.attempts) >= self.max_attempts:
+            self._finish(trial, "failed", now)
+        else:
+            trial.state = "queued"
+            self._persist(trial)
+            self._log(trial.trial_id, "requeued", now, worker=body["worker"], attempt=body["attempt"],
+                      reason=body["reason"])
+            self._push(trial)
+            self._dispatch(trial.fidelity, now)
+        self._emit(Reply(handle, {"ok": True, "recorded": True, "state": trial.state}))
+
+    # ------------------------------------------------------------ reading
+    def _known(self, trial_id: str, handle: int) -> Trial | None:
+        trial = self.trials.get(trial_id)
+        if trial is None:
+            self._emit(_error(handle, "unknown_trial", f"unknown trial {trial_id!r}"))
+        return trial
+
+    def _op_get(self, body: dict, handle: int, now: float) -> None:
+        if trial := self._known(body["trial_id"], handle):
+            self._emit(Reply(handle, {"ok": True, "record": trial.record()}))
+
+    def _op_wait(self, body: dict, handle: int, now: float) -> None:
+        trial = self._known(body["trial_id"], handle)
+        if trial is None:
+            return
+        if trial.state in FINISHED_STATES or body["wait"] <= 0:
+            self._emit(Reply(handle, {"ok": True, "record": trial.record()}))
+        else:
+            self._waits.setdefault(trial.trial_id, []).append(Pending(handle, now + body["wait"]))
+
+    def _op_trials(self, body: dict, handle: int, now: float) -> None:
+        pool = self.by_study.get(body["study"], []) if body["study"] else self.trials.values()
+        chosen = [t.record() for t in pool if body["state"] is None or t.state == body["state"]]
+        self._emit(Reply(handle, {"ok": True, "records": chosen}))
+
+    def _op_finished(self, body: dict, handle: int, now: float) -> None:
+        if body["study"] not in self.studies:
+            self._emit(_error(handle, "unknown_study", f"unknown study {body['study']!r}"))
+            return
+        since = body["since"]
+        found = sorted((t for t in self.by_study.get(body["study"], [])
+                        if t.state in FINISHED_STATES and t.finish_seq > body["after"]
+                        and (since is None or t.finished > since)), key=lambda t: t.finish_seq)
+        if found or body["wait"] <= 0:
+            page = [t.record() for t in found[:MAX_PAGE]]
+            self._emit(Reply(handle, {"ok": True, "records": page, "more": len(found) > MAX_PAGE}))
+        else:
+            self._study_waits.setdefault(body["study"], []).append(
+                Pending(handle, now + body["wait"], study=body["study"], after=body["after"], since=since))
+
+    def _op_status(self, body: dict, handle: int, now: float) -> None:
+        counts: dict[str, dict[str, int]] = {}
+        for trial in self.trials.values():
+            per = counts.setdefault(trial.study, {})
+            per[trial.state] = per.get(trial.state, 0) + 1
+        workers = [{"name": w.name, "fidelity": w.fidelity, "alive": self._present(w.name, now), "current": w.current,
+                    "progress": w.progress, "message": w.message, "host": w.host, "pid": w.pid,
+                    "last_seen_s": round(now - w.last_seen, 3) if w.last_seen else None}
+                   for w in sorted(self.workers.values(), key=lambda w: w.name)]
+        self._emit(Reply(handle, {"ok": True, "workers": workers, "counts": counts, "robot": self.real_holder,
+                                  "studies": sorted(self.studies), "lease": self.lease_s}))
+
+    # ------------------------------------------------------------ operator
+    def _op_retry(self, body: dict, handle: int, now: float) -> None:
+        trial = self._known(body["trial_id"], handle)
+        if trial is None:
+            return
+        if trial.state not in ("interrupted", "failed", "abandoned"):
+            self._emit(_error(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; only "
+                                                       f"interrupted, failed or abandoned trials can be retried"))
+            return
+        trial.state, trial.finished = "queued", None
+        self._persist(trial)
+        self._log(trial.trial_id, "retried", now, attempt=len(trial.attempts))
+        self._emit(Reply(handle, {"ok": True, "state": "queued"}))
+        self._push(trial)
+        self._dispatch(trial.fidelity, now)
+
+    def _op_abandon(self, body: dict, handle: int, now: float) -> None:
+        trial = self._known(body["trial_id"], handle)
+        if trial is None:
+            return
+        if trial.state in ("done", "abandoned"):
+            self._emit(_error(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; "
+                                                       f"it cannot be abandoned"))
+            return
+        reason = body["reason"] or "abandoned by the operator"
+        if trial.state == "running":
+            self._close_attempt(trial, len(trial.attempts), "abandoned", now)
+        trial.reasons.append(reason)
+        self._finish(trial, "abandoned", now)
+        self._emit(Reply(handle, {"ok": True, "state": "abandoned"}))

@@ -1,0 +1,111 @@
+"""The durable ledger: one SQLite file in WAL mode with studies, trials and an append-only event log.
+
+Contract:
+- `apply(instructions)` writes every `Persist`, `PersistStudy` and `Log` of one state-machine step in
+  one transaction and commits it before it returns; the broker replies only after that. With WAL and
+  `synchronous=NORMAL` a commit survives the death of the process (SIGKILL) — the case the tests
+  stage; only a power loss or OS crash can drop the last commits (then use `--sync full`).
+- `load()` returns what the state machine needs to resume: studies, trials (with attempts, results,
+  reasons) in submission order.
+- One writer: the broker's core thread. Other processes may read the file at any time (WAL).
+
+Tables: studies(name, spec, created); trials(seq, trial_id, study, fidelity, params, repeats, seed,
+priority, state, attempts, cost, costs, fell, components, reasons, created, finished, finish_seq,
+duration) with JSON text for the structured columns; events(seq, time, trial_id, kind, detail).
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+from typing import Iterable
+
+from simreal.broker.dispatch import Instruction, Log, Persist, PersistStudy, Trial
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS studies (name TEXT PRIMARY KEY, spec TEXT NOT NULL, created REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS trials (
+    seq INTEGER PRIMARY KEY, trial_id TEXT NOT NULL UNIQUE, study TEXT NOT NULL REFERENCES studies(name),
+    fidelity TEXT NOT NULL, params TEXT NOT NULL, repeats INTEGER NOT NULL, seed INTEGER NOT NULL,
+    priority INTEGER NOT NULL, state TEXT NOT NULL, attempts TEXT NOT NULL, cost REAL, costs TEXT,
+    fell INTEGER, components TEXT, reasons TEXT NOT NULL, created REAL NOT NULL, finished REAL,
+    finish_seq INTEGER NOT NULL DEFAULT 0, duration REAL);
+CREATE TABLE IF NOT EXISTS events (
+    seq INTEGER PRIMARY KEY AUTOINCREMENT, time REAL NOT NULL, trial_id TEXT, kind TEXT NOT NULL,
+    detail TEXT NOT NULL);
+CREATE INDEX IF NOT EXISTS events_trial ON events(trial_id);
+"""
+_JSON_COLUMNS = ("params", "attempts", "costs", "components", "reasons")
+_COLUMNS = ("seq", "trial_id", "study", "fidelity", "params", "repeats", "seed", "priority", "state", "attempts",
+            "cost", "costs", "fell", "components", "reasons", "created", "finished", "finish_seq", "duration")
+_UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
+           f"ON CONFLICT(trial_id) DO UPDATE SET "
+           + ", ".join(f"{c} = excluded.{c}" for c in _COLUMNS if c not in ("seq", "trial_id")))
+
+
+class Ledger:
+    def __init__(self, path: str, sync: str = "normal") -> None:
+        self.path = path
+        self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute(f"PRAGMA synchronous={'FULL' if sync == 'full' else 'NORMAL'}")
+        self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.executescript(SCHEMA)
+
+    def close(self) -> None:
+        self._db.close()
+
+    def load(self) -> tuple[dict[str, dict], list[Trial]]:
+        studies = {name: json.loads(spec) for name, spec in self._db.execute("SELECT name, spec FROM studies")}
+        trials = []
+        for row in self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM trials ORDER BY seq"):
+            data = dict(zip(_COLUMNS, row))
+            for column in _JSON_COLUMNS:
+                data[column] = json.loads(data[column]) if data[column] is not None else None
+            data["fell"] = None if data["fell"] is None else bool(data["fell"])
+            data["reasons"] = data["reasons"] or []
+            trials.append(Trial(**data))
+        return studies, trials
+
+    def apply(self, instructions: Iterable[Instruction]) -> None:
+        """Write one step's changes in one transaction; commit before returning."""
+        rows, studies, events = [], [], []
+        for ins in instructions:
+            if isinstance(ins, Persist):
+                rows.append(ins.row)
+            elif isinstance(ins, PersistStudy):
+                studies.append((ins.name, json.dumps(ins.spec, sort_keys=True), ins.created))
+            elif isinstance(ins, Log):
+                events.append((ins.time, ins.trial_id, ins.kind, json.dumps(ins.detail)))
+        if not (rows or studies or events):
+            return
+        db = self._db
+        db.execute("BEGIN")
+        try:
+            db.executemany("INSERT INTO studies (name, spec, created) VALUES (?, ?, ?)", studies)
+            db.executemany(_UPSERT, [self._row(r) for r in rows])
+            db.executemany("INSERT INTO events (time, trial_id, kind, detail) VALUES (?, ?, ?, ?)", events)
+            db.execute("COMMIT")
+        except BaseException:
+            db.execute("ROLLBACK")
+            raise
+
+    @staticmethod
+    def _row(record: dict) -> tuple:
+        values = []
+        for column in _COLUMNS:
+            value = record.get(column)
+            if column in _JSON_COLUMNS and value is not None:
+                value = json.dumps(value)
+            elif column == "fell" and value is not None:
+                value = int(value)
+            values.append(value)
+        return tuple(values)
+
+    def events(self, trial_id: str | None = None, kind: str | None = None) -> list[dict]:
+        sql, args = "SELECT seq, time, trial_id, kind, detail FROM events WHERE 1=1", []
+        if trial_id is not None:
+            sql, args = sql + " AND trial_id = ?", args + [trial_id]
+        if kind is not None:
+            sql, args = sql + " AND kind = ?", args + [kind]
+        return [{"seq": s, "time": t, "trial_id": tid, "kind": k, "detail": json.loads(d)}
+                for s, t, tid, k, d in self._db.execute(sql + " ORDER BY seq", args)]

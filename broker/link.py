@@ -1,0 +1,80 @@
+"""A client-side Zenoh session to the broker and one request/reply call over it.
+
+REFERENCE.md §9: a client with no router raises on open at once (so opening is retried), a query whose
+replier died returns zero replies and no error, and a router restart is healed by the session itself.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+import zenoh
+
+from simreal.broker.zconfig import client_config
+from simreal.protocol import keys
+from simreal.protocol.messages import ProtocolError, decode_reply, request
+
+log = logging.getLogger("simreal.link")
+
+
+class BrokerError(RuntimeError):
+    """The broker refused a request; `code` says why (invalid, unknown_study, unknown_trial, conflict,
+    invalid_state, refused, too_large)."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+class BrokerUnavailable(BrokerError, TimeoutError):
+    """No reply from the broker within the timeout."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__("unavailable", message)
+
+
+def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
+                 stop: threading.Event | None = None) -> zenoh.Session:
+    """Open a client session, retrying until `deadline` (None: forever, or until `stop` is set)."""
+    config_error = None
+    delay = 0.05
+    while True:
+        try:
+            return zenoh.open(client_config(connect, zenoh_config))
+        except zenoh.ZError as exc:
+            config_error = exc
+        if (deadline is not None and time.monotonic() >= deadline) or (stop is not None and stop.is_set()):
+            raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {config_error}")
+        time.sleep(delay)
+        delay = min(delay * 1.5, 0.5)
+
+
+def call_once(session: zenoh.Session, op: str, fields: dict, timeout: float) -> dict | None:
+    """One query to the broker: its ok reply, None when no reply came, BrokerError for a refusal."""
+    payload = request(op, **fields)
+    for reply in session.get(keys.rpc(op), payload=payload, timeout=timeout):
+        if reply.ok is not None:
+            return decode_reply(reply.ok.payload.to_bytes())
+        data = reply.err.payload.to_bytes()
+        try:
+            body = decode_reply(data)
+        except ProtocolError:  # Zenoh's own error, e.g. b"Timeout"
+            log.debug("no answer to %s: %r", op, data[:80])
+            return None
+        raise BrokerError(str(body.get("code", "error")), str(body.get("error", "refused")))
+    return None
+
+
+def call(session: zenoh.Session, op: str, fields: dict, timeout: float, hold: float = 0.0) -> dict:
+    """`call_once` retried until `timeout`; `hold` is how long the broker may hold a long-poll."""
+    deadline = time.monotonic() + timeout
+    while True:
+        remaining = deadline - time.monotonic()
+        reply = call_once(session, op, fields, max(0.05, remaining) + hold)
+        if reply is not None:
+            return reply
+        if time.monotonic() >= deadline:
+            raise BrokerUnavailable(f"no reply from the broker to {op!r} within {timeout:.1f} s")
+        time.sleep(0.05)

@@ -1,0 +1,216 @@
+"""The worker side of the broker: pull a trial, run `evaluate`, heartbeat meanwhile, deliver the outcome.
+
+    serve(fidelity, evaluate, connect=None, zenoh_config=None, worker_name=None, on_ready=None)
+
+blocks and serves trials one at a time. It holds a liveliness token `simreal/alive/<fidelity>/<name>`,
+sends a heartbeat every `heartbeat` seconds while a trial runs (extending the attempt's lease, carrying
+`ctx.progress(...)`), and re-delivers each result or failure until the broker answers it, so a broker
+restart loses nothing. When the broker says the attempt is no longer wanted (requeued elsewhere,
+abandoned) `ctx.cancelled` is set; `evaluate` may stop early, and whatever it returns is ignored by
+the broker if another attempt won. A second robot worker is refused: `WorkerRefused`.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from simreal.broker.link import BrokerError, BrokerUnavailable, call, call_once, open_session
+from simreal.protocol import keys
+from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, validate
+
+log = logging.getLogger("simreal.worker")
+
+
+class TrialFailed(Exception):
+    """Raised by `evaluate` for a failure with a reason."""
+
+
+class TrialInterrupted(Exception):
+    """Raised by `evaluate` when a real trial was stopped midway: reported `interrupted`, never done."""
+
+
+class WorkerRefused(RuntimeError):
+    """The broker refused this worker (the real pool already has its robot worker)."""
+
+
+@dataclass
+class TrialContext:
+    trial_id: str
+    study: str
+    fidelity: str
+    attempt: int
+    params: dict[str, float]
+    bounds: dict[str, tuple[float, float]]
+    repeats: int
+    seed: int
+    task: dict
+    worker: str = ""
+    lease: float = 3.0
+    cancelled: threading.Event = field(default_factory=threading.Event)
+    _progress: float = 0.0
+    _message: str | None = None
+
+    def progress(self, fraction: float, message: str | None = None) -> None:
+        """Report progress in [0, 1]; it rides on the next heartbeat."""
+        self._progress = min(1.0, max(0.0, float(fraction))) if fraction == fraction else 0.0
+        self._message = None if message is None else str(message)[:1000]
+
+
+def default_worker_name(fidelity: str) -> str:
+    host = "".join(c if c.isalnum() or c in "_.-" else "-" for c in socket.gethostname())[:60] or "host"
+    return f"{fidelity}-{host}-{os.getpid()}"
+
+
+def _outcome(ctx: TrialContext, evaluate: Callable[[TrialContext], dict], worker: str) -> tuple[str, dict]:
+    """Run `evaluate` and turn what it does into a `result` or `failure` request."""
+    base = {"worker": worker, "trial_id": ctx.trial_id, "attempt": ctx.attempt}
+    started = time.monotonic()
+    try:
+        out = evaluate(ctx)
+    except TrialInterrupted as exc:
+        return "failure", {**base, "reason": str(exc) or "interrupted", "interrupted": True}
+    except Exception as exc:  # noqa: BLE001 - any failure of evaluate is the trial's, with its text as reason
+        reason = str(exc) or type(exc).__name__
+        log.warning("trial %s failed: %s", ctx.trial_id, reason)
+        return "failure", {**base, "reason": reason[:10_000], "interrupted": False}
+    try:
+        if not isinstance(out, dict):
+            raise ProtocolError(f"evaluate returned {type(out).__name__}, expected a dict")
+        cost = out.get("cost")
+        result = {**base, "cost": cost, "costs": list(out.get("costs", [cost])), "fell": bool(out.get("fell", False)),
+                  "components": dict(out.get("components", {})), "duration": time.monotonic() - started}
+        unknown = set(out) - {"cost", "costs", "fell", "components"}
+        if unknown:
+            raise ProtocolError(f"unknown result field(s) {sorted(unknown)}")
+        validate(REQUESTS["result"], {"v": 1, **result}, "result")
+        return "result", result
+    except (ProtocolError, TypeError, ValueError) as exc:
+        return "failure", {**base, "reason": f"evaluate returned an invalid result: {exc}", "interrupted": False}
+
+
+class _Worker:
+    def __init__(self, fidelity: str, evaluate: Callable, connect: Any, zenoh_config: str | None,
+                 name: str, on_ready: Callable[[], Any] | None, stop: threading.Event,
+                 heartbeat: float, pull_wait: float) -> None:
+        self.fidelity, self.evaluate, self.name, self.on_ready = fidelity, evaluate, name, on_ready
+        self.connect, self.zenoh_config, self.stop = connect, zenoh_config, stop
+        self.heartbeat, self.pull_wait = heartbeat, pull_wait
+        self.current: TrialContext | None = None
+        self.session = None
+        self._done = threading.Event()  # ends the heartbeat thread
+
+    def _call(self, op: str, fields: dict, hold: float = 0.0) -> dict | None:
+        """One try; None when the broker did not answer (it is restarting or gone)."""
+        try:
+            return call_once(self.session, op, fields, timeout=2.0 + hold)
+        except BrokerError as exc:
+            if exc.code == "refused":
+                raise WorkerRefused(str(exc)) from None
+            raise
+
+    def _beat(self) -> None:
+        while not self._done.wait(self.heartbeat):
+            ctx = self.current
+            if ctx is None:
+                continue
+            if self.stop.is_set():
+                ctx.cancelled.set()  # asked to stop: let evaluate end early
+            try:
+                reply = call_once(self.session, "heartbeat", {
+                    "worker": self.name, "fidelity": self.fidelity, "trial_id": ctx.trial_id,
+                    "attempt": ctx.attempt, "progress": ctx._progress, "message": ctx._message}, timeout=1.0)
+            except Exception as exc:  # noqa: BLE001 - a lost heartbeat is retried at the next beat
+                log.debug("heartbeat failed: %s", exc)
+                continue
+            if reply is not None and reply.get("cancel") and not ctx.cancelled.is_set():
+                log.info("broker no longer wants trial %s attempt %d", ctx.trial_id, ctx.attempt)
+                ctx.cancelled.set()
+
+    def _deliver(self, op: str, fields: dict) -> None:
+        delay = 0.05
+        while True:  # re-deliver until the broker answers; even a stop waits for that (bounded below)
+            try:
+                reply = self._call(op, fields)
+            except BrokerError as exc:
+                log.warning("broker refused %s for trial %s: %s", op, fields["trial_id"], exc)
+                return
+            if reply is not None:
+                return
+            if self.stop.is_set():
+                log.warning("stopping with the %s of trial %s undelivered", op, fields["trial_id"])
+                return
+            time.sleep(delay)
+            delay = min(delay * 1.5, 0.5)
+
+    def run(self, max_trials: int | None) -> int:
+        served = 0
+        self.session = open_session(self.connect, self.zenoh_config, None, self.stop)
+        token = self.session.liveliness().declare_token(keys.alive(self.fidelity, self.name))
+        beat = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
+        beat.start()
+        try:
+            while not self.stop.is_set():  # hello until answered
+                if self._call("hello", {"worker": self.name, "fidelity": self.fidelity,
+                                        "host": socket.gethostname()[:256], "pid": os.getpid()}) is not None:
+                    break
+                time.sleep(0.1)
+            log.info("worker %s serving %s trials", self.name, self.fidelity)
+            while not self.stop.is_set() and (max_trials is None or served < max_trials):
+                if self.on_ready is not None:
+                    self.on_ready()
+                reply = self._call("next", {"worker": self.name, "fidelity": self.fidelity,
+                                            "wait": self.pull_wait}, hold=self.pull_wait)
+                if reply is None:
+                    time.sleep(0.05)
+                    continue
+                if reply.get("assignment") is None:
+                    continue
+                try:
+                    a = validate(ASSIGNMENT, {"v": 1, **reply["assignment"]}, "assignment")
+                except ProtocolError as exc:
+                    log.error("ignored a malformed assignment: %s", exc)
+                    continue
+                ctx = TrialContext(a["trial_id"], a["study"], a["fidelity"], a["attempt"], a["params"],
+                                   {k: (float(v[0]), float(v[1])) for k, v in a["bounds"].items()},
+                                   a["repeats"], a["seed"], a["task"], worker=self.name, lease=a["lease"])
+                self.current = ctx
+                try:
+                    op, fields = _outcome(ctx, self.evaluate, self.name)
+                finally:
+                    self.current = None
+                self._deliver(op, fields)
+                served += 1
+        finally:
+            self._done.set()
+            beat.join(timeout=2.0)
+            token.undeclare()
+            self.session.close()
+        return served
+
+
+def serve(fidelity: str = "sim", evaluate: Callable[[TrialContext], dict] | None = None, connect: Any = None,
+          zenoh_config: str | None = None, worker_name: str | None = None,
+          on_ready: Callable[[], Any] | None = None, *, stop: threading.Event | None = None,
+          max_trials: int | None = None, heartbeat: float = 0.5, pull_wait: float = 1.0) -> int:
+    """Serve trials of `fidelity` with `evaluate` until `stop` is set (or `max_trials` are done).
+
+    Returns the number of trials served. Raises WorkerRefused when the broker refuses this worker and
+    BrokerUnavailable only if `stop` is set before a session could be opened.
+    """
+    if fidelity not in ("sim", "real"):
+        raise ValueError(f"fidelity must be 'sim' or 'real', got {fidelity!r}")
+    if evaluate is None:
+        raise ValueError("serve needs an evaluate(ctx) -> dict callable")
+    name = keys.check_name("worker name", worker_name or default_worker_name(fidelity))
+    worker = _Worker(fidelity, evaluate, connect, zenoh_config, name, on_ready, stop or threading.Event(),
+                     heartbeat, pull_wait)
+    return worker.run(max_trials)
+
+
+__all__ = ["serve", "TrialContext", "TrialFailed", "TrialInterrupted", "WorkerRefused", "BrokerUnavailable",
+           "call", "default_worker_name"]
