@@ -12,7 +12,7 @@ only ever yields frames whose checksum holds (the protocol's own 8-bit guarantee
 """
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 HEADER = b"\xff\xff"
@@ -252,10 +252,11 @@ class StreamParser:
     only itself. Counters: `checksum_errors` (frames rejected by checksum), `discarded` (bytes skipped).
     """
 
-    def __init__(self) -> None:
+    def __init__(self, on_checksum_error: Callable[[int], None] | None = None) -> None:
         self._buf = bytearray()
         self.checksum_errors = 0
         self.discarded = 0
+        self._on_checksum_error = on_checksum_error  # called with the frame's ID (a device answers it)
 
     def feed(self, data: bytes) -> list[Packet]:
         self._buf += data
@@ -284,6 +285,8 @@ class StreamParser:
                 break
             if checksum(buf[2:end - 1]) != buf[end - 1]:
                 self.checksum_errors += 1
+                if self._on_checksum_error is not None:
+                    self._on_checksum_error(device_id)
                 self.discarded += 1
                 del buf[:1]
                 continue

@@ -1,0 +1,235 @@
+"""Serial driver for the CM730 and its Dynamixel bus (protocol 1.0 over pyserial).
+
+Transactions: write an instruction packet, then collect status packets from the stream parser until the
+expected devices have answered or the timeout passes. PING/READ/WRITE retry on timeouts and on corrupt
+replies; the 100 Hz cycle does not (a late cycle is worse than a missing one; the plant's watchdog
+decides). One cycle (REFERENCE.md §7):
+
+    BULK_READ   [CM730 IMU block 24..50] + [each servo: present position, address 36, 2 bytes]
+    SYNC_WRITE  at address 28, 4 bytes per servo: [P gain, 0 (address 29), goal lo, goal hi]
+
+The transport is anything with pyserial's `write`, `read`, `reset_input_buffer`, `in_waiting`, `close`
+(a `serial.Serial`, or the in-process loopback used for faster-than-real-time evaluation).
+"""
+from __future__ import annotations
+
+import select
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import serial
+
+from simreal.workers.robot import protocol1 as p1
+from simreal.workers.robot import registers as reg
+
+
+class LinkTimeout(Exception):
+    """No (complete) answer from a device within the timeout."""
+
+
+class LinkError(Exception):
+    """The serial port failed (unplugged, closed, the fake robot died)."""
+
+
+@dataclass
+class LinkStats:
+    packets_sent: int = 0
+    bytes_sent: int = 0
+    bytes_received: int = 0
+    timeouts: int = 0
+    retries: int = 0
+    status_errors: int = 0
+
+    def as_dict(self) -> dict:
+        return dict(self.__dict__)
+
+
+@dataclass
+class CycleReading:
+    """What one bulk read brought back. Missing devices are absent from `positions` / imu is None."""
+
+    imu_block: bytes | None
+    positions: dict[int, int] = field(default_factory=dict)  # servo id -> present position ticks
+    errors: dict[int, int] = field(default_factory=dict)  # device id -> status error bits (non-zero)
+    t_sent: float = 0.0
+    t_done: float = 0.0
+
+
+def open_serial(port: str, baud: int = 1_000_000, timeout: float = 0.0) -> serial.Serial:
+    """Open the port raw (8N1, no flow control), non-blocking reads; LinkError names the port."""
+    try:
+        return serial.Serial(port, baudrate=baud, timeout=timeout, write_timeout=0.1, exclusive=True)
+    except (serial.SerialException, OSError, ValueError) as exc:
+        raise LinkError(f"cannot open serial port {port}: {exc}") from exc
+
+
+class Cm730Driver:
+    def __init__(
+        self,
+        transport,
+        cm_map: reg.Cm730Map = reg.CUSTOM_CM730,
+        servo_ids: Sequence[int] = reg.servo_ids(),
+        timeout: float = 0.01,
+        retries: int = 2,
+    ) -> None:
+        self.port = transport
+        self.map = cm_map
+        self.servo_ids = tuple(servo_ids)
+        self.timeout = timeout
+        self.retries = retries
+        self.parser = p1.StreamParser()
+        self.stats = LinkStats()
+        self._bulk_request = p1.bulk_read(
+            [(reg.CM730_ID, cm_map.block_start, cm_map.block_length)]
+            + [(i, reg.MX_PRESENT_POSITION, 2) for i in self.servo_ids]
+        )
+
+    @classmethod
+    def open(cls, port: str, baud: int = 1_000_000, **kwargs) -> "Cm730Driver":
+        return cls(open_serial(port, baud), **kwargs)
+
+    @property
+    def checksum_errors(self) -> int:
+        return self.parser.checksum_errors
+
+    def close(self) -> None:
+        try:
+            self.port.close()
+        except Exception:  # noqa: BLE001 - closing a dead port must not raise
+            pass
+
+    # --- low level ------------------------------------------------------------------------------
+
+    def _send(self, packet: bytes) -> None:
+        try:
+            self.port.reset_input_buffer()  # stale bytes of an earlier, timed-out answer
+            self.parser.clear()
+            self.port.write(packet)
+        except (serial.SerialException, OSError) as exc:
+            raise LinkError(f"serial write failed: {exc}") from exc
+        self.stats.packets_sent += 1
+        self.stats.bytes_sent += len(packet)
+
+    def _collect(self, ids: Sequence[int], timeout: float) -> dict[int, p1.Packet]:
+        """Status packets from `ids`, in any order, until all are in or `timeout` passes."""
+        want = set(ids)
+        got: dict[int, p1.Packet] = {}
+        deadline = time.monotonic() + timeout
+        while want - got.keys():
+            try:
+                waiting = self.port.in_waiting
+                data = self.port.read(max(1, waiting))
+            except (serial.SerialException, OSError, TypeError) as exc:
+                raise LinkError(f"serial read failed: {exc}") from exc
+            if data:
+                self.stats.bytes_received += len(data)
+                for packet in self.parser.feed(data):
+                    if packet.id in want:
+                        got[packet.id] = packet
+                continue
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                break
+            self._wait_readable(min(remaining, 0.002))
+        return got
+
+    def _wait_readable(self, seconds: float) -> None:
+        fileno = getattr(self.port, "fileno", None)
+        if fileno is None:
+            time.sleep(min(seconds, 0.0001))
+            return
+        try:
+            select.select([fileno()], [], [], seconds)
+        except (OSError, ValueError) as exc:
+            raise LinkError(f"serial port gone: {exc}") from exc
+
+    def transact(self, packet: bytes, device_id: int) -> p1.Packet:
+        """Send and wait for one device's status; retry on timeout; raise the status's ServoError."""
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.stats.retries += 1
+            self._send(packet)
+            got = self._collect([device_id], self.timeout)
+            if device_id in got:
+                status = got[device_id]
+                if status.error:
+                    self.stats.status_errors += 1
+                p1.raise_for_status(device_id, status.error)
+                return status
+            self.stats.timeouts += 1
+        raise LinkTimeout(f"device {device_id}: no status after {self.retries + 1} tries "
+                          f"({self.timeout * 1e3:.0f} ms each)")
+
+    # --- instructions ---------------------------------------------------------------------------
+
+    def ping(self, device_id: int) -> bool:
+        try:
+            self.transact(p1.ping(device_id), device_id)
+            return True
+        except LinkTimeout:
+            return False
+
+    def read(self, device_id: int, address: int, length: int) -> bytes:
+        status = self.transact(p1.read(device_id, address, length), device_id)
+        if len(status.params) != length:
+            raise LinkTimeout(f"device {device_id}: read {length} bytes at {address}, got {len(status.params)}")
+        return status.params
+
+    def write(self, device_id: int, address: int, data: bytes | Sequence[int]) -> None:
+        packet = p1.write(device_id, address, data)
+        if device_id == p1.BROADCAST_ID:
+            self._send(packet)
+        else:
+            self.transact(packet, device_id)
+
+    def sync_write(self, address: int, length: int, data: dict[int, bytes | Sequence[int]]) -> None:
+        self._send(p1.sync_write(address, length, data))
+
+    def bulk_read(self, requests: Sequence[tuple[int, int, int]], timeout: float | None = None
+                  ) -> dict[int, p1.Packet]:
+        self._send(p1.bulk_read(requests))
+        return self._collect([r[0] for r in requests], self.timeout if timeout is None else timeout)
+
+    # --- the robot's cycle ----------------------------------------------------------------------
+
+    def read_cycle(self) -> CycleReading:
+        t0 = time.monotonic()
+        self._send(self._bulk_request)
+        got = self._collect((reg.CM730_ID,) + self.servo_ids, self.timeout)
+        reading = CycleReading(imu_block=None, t_sent=t0)
+        for device_id, status in got.items():
+            if status.error:
+                reading.errors[device_id] = status.error
+                self.stats.status_errors += 1
+            if device_id == reg.CM730_ID:
+                if len(status.params) == self.map.block_length:
+                    reading.imu_block = status.params
+            elif len(status.params) == 2:
+                reading.positions[device_id] = status.params[0] | (status.params[1] << 8)
+        if len(got) < 1 + len(self.servo_ids):
+            self.stats.timeouts += 1
+        reading.t_done = time.monotonic()
+        return reading
+
+    def write_cycle(self, goals: np.ndarray, p_gains: np.ndarray) -> None:
+        """SYNC_WRITE at 28: [P, 0, goal lo, goal hi] per servo, in `servo_ids` order."""
+        data = {
+            sid: bytes((int(p), 0, int(g) & 0xFF, (int(g) >> 8) & 0xFF))
+            for sid, g, p in zip(self.servo_ids, goals, p_gains)
+        }
+        self.sync_write(reg.MX_P_GAIN, 4, data)
+
+    def set_torque(self, enabled: bool) -> None:
+        self.sync_write(reg.MX_TORQUE_ENABLE, 1, {sid: bytes((int(enabled),)) for sid in self.servo_ids})
+
+    def set_dxl_power(self, on: bool) -> None:
+        self.write(reg.CM730_ID, self.map.dxl_power, bytes((int(on),)))
+
+    @property
+    def bytes_per_cycle(self) -> int:
+        """Bytes on the wire for one cycle: bulk-read request + all replies + the sync write."""
+        replies = (self.map.block_length + 6) + len(self.servo_ids) * (2 + 6)
+        sync = 8 + 5 * len(self.servo_ids)  # FF FF ID LEN INST addr L, (id + 4 bytes) × n, CHK
+        return len(self._bulk_request) + replies + sync

@@ -1,0 +1,48 @@
+"""`simreal fake-robot --link PATH [--gap FILE] [--seed S]`: the emulated robot on a pseudo-terminal."""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+
+from simreal.workers.robot import registers as reg
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--link", required=True, help="path of the symlink to the pty slave (the 'port')")
+    parser.add_argument("--gap", default=None, help="reality-gap TOML file (default: the built-in gap)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the emulated robot's randomness")
+    parser.add_argument("--cm730", choices=sorted(reg.CM730_MAPS), default="custom",
+                        help="CM730 register map to emulate (default: the robot's custom firmware)")
+    parser.add_argument("--backend", choices=("pybullet", "simple"), default="pybullet",
+                        help="physics: PyBullet with the gap (default) or a simple servo model (protocol tests)")
+    parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
+
+
+def run(args: argparse.Namespace) -> int:
+    from simreal.workers.robot.emulated import build_robot
+    from simreal.workers.robot.fake_robot import FakeRobotServer
+    from simreal.workers.robot.gap import load_gap
+
+    try:
+        gap = load_gap(args.gap)
+    except ValueError as exc:
+        print(f"fake-robot: {exc}", file=sys.stderr)
+        return 2
+    robot = build_robot(args.backend, gap, args.seed, reg.CM730_MAPS[args.cm730])
+    server = FakeRobotServer(robot, args.link)
+
+    def _stop(signum, frame):  # noqa: ARG001
+        server.stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    print(f"fake robot ready: {args.link} -> {server.slave_name} (backend {args.backend}, seed {args.seed})",
+          flush=True)
+    try:
+        stats = server.serve(args.duration)
+    finally:
+        server.close()
+    print(f"fake robot stopped: {stats.ticks} ticks, {stats.overruns} overruns, {stats.requests} requests",
+          flush=True)
+    return 0

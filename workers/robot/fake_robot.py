@@ -1,0 +1,127 @@
+"""The fake robot's serial side: a pseudo-terminal that speaks for the emulated CM730 and servos.
+
+`os.openpty()` gives a master/slave pair; the slave is put in raw mode (no echo, no line discipline, no
+XON/XOFF: every byte value passes) and PATH becomes a symlink to it, so the robot worker opens PATH as it
+would open /dev/ttyUSB0. One thread does everything, in real time: it answers the host's packets as they
+arrive (after each device's return delay) and steps the emulated robot every 10 ms on an absolute
+schedule, so that the physics never runs faster or slower than the wall clock.
+
+Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
+USB cable pulled out of the robot looks too.
+"""
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+from dataclasses import dataclass, field
+
+from simreal.workers.gait.plant import CONTROL_DT
+from simreal.workers.robot.emulated import EmulatedRobot
+
+
+@dataclass
+class ServerStats:
+    ticks: int = 0
+    overruns: int = 0  # ticks that started more than one period late
+    requests: int = 0
+    bytes_in: int = 0
+    bytes_out: int = 0
+    tick_seconds: list[float] = field(default_factory=list)
+
+
+def make_link(link: str, target: str) -> None:
+    """Point `link` at `target`, replacing an old (possibly dangling) link atomically."""
+    tmp = f"{link}.tmp{os.getpid()}"
+    if os.path.lexists(tmp):
+        os.unlink(tmp)
+    os.symlink(target, tmp)
+    os.replace(tmp, link)
+
+
+class FakeRobotServer:
+    def __init__(self, robot: EmulatedRobot, link: str) -> None:
+        self.robot = robot
+        self.link = link
+        self.stats = ServerStats()
+        self.stop = threading.Event()
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        os.set_blocking(self.master, False)
+        self.slave_name = os.ttyname(self.slave)
+        make_link(link, self.slave_name)
+
+    def _answer(self, data: bytes) -> None:
+        self.stats.bytes_in += len(data)
+        for delay, reply in self.robot.bus.handle(data):
+            if delay > 0:
+                _sleep_precise(delay)
+            self._write_all(reply)
+            self.stats.bytes_out += len(reply)
+        self.stats.requests = self.robot.bus.requests
+
+    def _write_all(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            try:
+                n = os.write(self.master, view)
+                view = view[n:]
+            except BlockingIOError:
+                select.select([], [self.master], [], 0.01)
+
+    def serve(self, duration: float | None = None) -> ServerStats:
+        """Run until `stop` is set (or `duration` s pass)."""
+        start = time.monotonic()
+        next_tick = start + CONTROL_DT
+        while not self.stop.is_set():
+            now = time.monotonic()
+            if duration is not None and now - start >= duration:
+                break
+            if now >= next_tick:
+                t0 = time.monotonic()
+                self.robot.tick()
+                self.stats.ticks += 1
+                self.stats.tick_seconds.append(time.monotonic() - t0)
+                if len(self.stats.tick_seconds) > 1000:
+                    del self.stats.tick_seconds[:500]
+                next_tick += CONTROL_DT
+                if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
+                    self.stats.overruns += 1
+                    next_tick = time.monotonic() + CONTROL_DT
+                continue
+            readable, _, _ = select.select([self.master], [], [], max(0.0, next_tick - now))
+            if readable:
+                try:
+                    data = os.read(self.master, 4096)
+                except (BlockingIOError, InterruptedError):
+                    continue
+                except OSError:  # EIO: nobody has the slave open; keep serving
+                    time.sleep(0.001)
+                    continue
+                if data:
+                    self._answer(data)
+        return self.stats
+
+    def close(self) -> None:
+        try:
+            if os.path.islink(self.link) and os.readlink(self.link) == self.slave_name:
+                os.unlink(self.link)
+        except OSError:
+            pass
+        for fd in (self.master, self.slave):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self.robot.close()
+
+
+def _sleep_precise(seconds: float) -> None:
+    """Sleep for short return delays (tens of µs to ms) without the scheduler's coarse rounding."""
+    end = time.perf_counter() + seconds
+    if seconds > 0.002:
+        time.sleep(seconds - 0.001)
+    while time.perf_counter() < end:
+        pass
