@@ -64,8 +64,13 @@ class Client:
         return TrialRecord.from_dict(self._call("get", trial_id=trial_id)["record"])
 
     def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
-        records = self._call("trials", study=study, state=state)["records"]
-        return [TrialRecord.from_dict(r) for r in records]
+        """Trials from the ledger in submission order, fetched in pages."""
+        records: list[TrialRecord] = []
+        while True:
+            reply = self._call("trials", study=study, state=state, offset=len(records), limit=200)
+            records += [TrialRecord.from_dict(r) for r in reply["records"]]
+            if not reply.get("more") or not reply["records"]:
+                return records
 
     def wait(self, trial_id: str, timeout: float | None = None) -> TrialRecord:
         """Block until the trial is done, failed, interrupted or abandoned (TimeoutError after `timeout`)."""

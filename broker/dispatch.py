@@ -21,139 +21,16 @@ from __future__ import annotations
 
 import heapq
 import json
-from dataclasses import dataclass, field
 from typing import Any
 
+from simreal.broker.events import (
+    MAX_PAGE, Event, Instruction, Lease, Log, Pending, Persist, PersistStudy, Reply, Request, Tick, Trial, Worker,
+    WorkerAlive, WorkerGone, error_reply,
+)
 from simreal.protocol.messages import FINISHED_STATES
 
-MAX_PAGE = 500
-
-
-# ---------------------------------------------------------------- events
-@dataclass(frozen=True)
-class Request:
-    """An RPC request (already validated by the protocol) whose reply goes to `handle`."""
-    op: str
-    body: dict
-    handle: int
-    now: float
-
-
-@dataclass(frozen=True)
-class WorkerAlive:
-    fidelity: str
-    worker: str
-    now: float
-
-
-@dataclass(frozen=True)
-class WorkerGone:
-    fidelity: str
-    worker: str
-    now: float
-
-
-@dataclass(frozen=True)
-class Tick:
-    now: float
-
-
-Event = Request | WorkerAlive | WorkerGone | Tick
-
-
-# ---------------------------------------------------------------- instructions
-@dataclass(frozen=True)
-class Persist:
-    row: dict  # the trial's full record, to upsert
-
-
-@dataclass(frozen=True)
-class PersistStudy:
-    name: str
-    spec: dict
-    created: float
-
-
-@dataclass(frozen=True)
-class Log:
-    trial_id: str | None
-    kind: str
-    detail: dict
-    time: float
-
-
-@dataclass(frozen=True)
-class Reply:
-    handle: int
-    body: dict  # {"ok": True, ...} or {"ok": False, "code": ..., "error": ...}
-
-
-Instruction = Persist | PersistStudy | Log | Reply
-
-
-def _error(handle: int, code: str, text: str) -> Reply:
-    return Reply(handle, {"ok": False, "code": code, "error": text})
-
-
-# ---------------------------------------------------------------- state
-@dataclass
-class Trial:
-    trial_id: str
-    study: str
-    fidelity: str
-    params: dict[str, float]
-    repeats: int
-    seed: int
-    priority: int
-    state: str
-    created: float
-    seq: int  # submission order: oldest first within a priority
-    attempts: list[dict[str, Any]] = field(default_factory=list)
-    cost: float | None = None
-    costs: list[float] | None = None
-    fell: bool | None = None
-    components: dict[str, float] | None = None
-    reasons: list[str] = field(default_factory=list)
-    finished: float | None = None
-    finish_seq: int = 0
-    duration: float | None = None
-
-    def record(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items() if k != "seq"} | {"attempts": [dict(a) for a in self.attempts],
-                                                                       "reasons": list(self.reasons)}
-
-
-@dataclass
-class Lease:
-    worker: str
-    attempt: int
-    deadline: float
-
-
-@dataclass
-class Worker:
-    name: str
-    fidelity: str
-    alive: bool = False  # holds a liveliness token (as last seen by the broker)
-    last_seen: float = 0.0
-    current: str | None = None
-    progress: float = 0.0
-    message: str | None = None
-    host: str | None = None
-    pid: int | None = None
-
-
-@dataclass
-class Pending:
-    """A held long-poll: a pull, a wait for one trial, or a wait for a study's next finishes."""
-    handle: int
-    deadline: float
-    worker: str | None = None
-    trial_id: str | None = None
-    study: str | None = None
-    after: int = 0
-    since: float | None = None
-
+__all__ = ["Dispatch", "Event", "Instruction", "Log", "Persist", "PersistStudy", "Reply", "Request", "Tick", "Trial",
+           "WorkerAlive", "WorkerGone"]
 
 class Dispatch:
     def __init__(self, lease: float = 3.0, max_attempts: int = 3, death_grace: float = 1.0,
@@ -252,7 +129,7 @@ class Dispatch:
         if holder is not None and holder != name and self._present(holder, now):
             info = self.workers[holder]
             where = f" on {info.host} (pid {info.pid})" if info.host else ""
-            self._emit(_error(handle, "refused", f"the real pool takes one robot worker and {holder!r}{where} "
+            self._emit(error_reply(handle, "refused", f"the real pool takes one robot worker and {holder!r}{where} "
                                                  f"already holds it; stop it first"))
             self._log(None, "refused", now, worker=name, holder=holder)
             return False
@@ -384,7 +261,7 @@ class Dispatch:
             if json.dumps(old, sort_keys=True) == json.dumps(spec, sort_keys=True):
                 self._emit(Reply(handle, {"ok": True, "created": False}))
             else:
-                self._emit(_error(handle, "conflict", f"study {name!r} exists with a different spec"))
+                self._emit(error_reply(handle, "conflict", f"study {name!r} exists with a different spec"))
             return
         self.studies[name] = spec
         self._emit(PersistStudy(name, spec, now))
@@ -394,17 +271,17 @@ class Dispatch:
     def _op_submit(self, body: dict, handle: int, now: float) -> None:
         spec = self.studies.get(body["study"])
         if spec is None:
-            self._emit(_error(handle, "unknown_study", f"unknown study {body['study']!r}; create it first"))
+            self._emit(error_reply(handle, "unknown_study", f"unknown study {body['study']!r}; create it first"))
             return
         bounds, params = spec["bounds"], body["params"]
         if set(params) != set(bounds):
-            self._emit(_error(handle, "invalid", f"params {sorted(params)} do not match the study's parameters "
+            self._emit(error_reply(handle, "invalid", f"params {sorted(params)} do not match the study's parameters "
                                                  f"{sorted(bounds)}"))
             return
         for key, value in params.items():
             lo, hi = bounds[key]
             if not lo <= value <= hi:
-                self._emit(_error(handle, "invalid", f"param {key}={value} is outside the study's bounds [{lo}, {hi}]"))
+                self._emit(error_reply(handle, "invalid", f"param {key}={value} is outside the study's bounds [{lo}, {hi}]"))
                 return
         old = self.trials.get(body["trial_id"])
         if old is not None:
@@ -412,7 +289,7 @@ class Dispatch:
             if same:  # a resubmission after a lost reply
                 self._emit(Reply(handle, {"ok": True, "trial_id": old.trial_id, "existing": True}))
             else:
-                self._emit(_error(handle, "conflict", f"trial {old.trial_id!r} exists with different content"))
+                self._emit(error_reply(handle, "conflict", f"trial {old.trial_id!r} exists with different content"))
             return
         self._seq += 1
         trial = Trial(body["trial_id"], body["study"], body["fidelity"], dict(params), body["repeats"], body["seed"],
@@ -468,7 +345,7 @@ class Dispatch:
         """The trial a result or failure may be recorded for, or None after replying why not."""
         trial = self.trials.get(body["trial_id"])
         if trial is None:
-            self._emit(_error(handle, "unknown_trial", f"unknown trial {body['trial_id']!r}"))
+            self._emit(error_reply(handle, "unknown_trial", f"unknown trial {body['trial_id']!r}"))
             return None
         mine = any(a["worker"] == body["worker"] and a["attempt"] == body["attempt"] for a in trial.attempts)
         if trial.state in FINISHED_STATES and not (trial.state == "interrupted" and mine
@@ -480,7 +357,7 @@ class Dispatch:
             return trial
         lease = self.leases.get(trial.trial_id)
         holder = f"leased to {lease.worker} (attempt {lease.attempt})" if lease else "not leased to it"
-        self._emit(_error(handle, "conflict", f"trial {trial.trial_id!r} is {holder}, not to "
+        self._emit(error_reply(handle, "conflict", f"trial {trial.trial_id!r} is {holder}, not to "
                                               f"{body['worker']} (attempt {body['attempt']})"))
         return None
 
@@ -518,7 +395,7 @@ class Dispatch:
     def _known(self, trial_id: str, handle: int) -> Trial | None:
         trial = self.trials.get(trial_id)
         if trial is None:
-            self._emit(_error(handle, "unknown_trial", f"unknown trial {trial_id!r}"))
+            self._emit(error_reply(handle, "unknown_trial", f"unknown trial {trial_id!r}"))
         return trial
 
     def _op_get(self, body: dict, handle: int, now: float) -> None:
@@ -536,12 +413,14 @@ class Dispatch:
 
     def _op_trials(self, body: dict, handle: int, now: float) -> None:
         pool = self.by_study.get(body["study"], []) if body["study"] else self.trials.values()
-        chosen = [t.record() for t in pool if body["state"] is None or t.state == body["state"]]
-        self._emit(Reply(handle, {"ok": True, "records": chosen}))
+        chosen = [t for t in pool if body["state"] is None or t.state == body["state"]]
+        page = chosen[body["offset"]:body["offset"] + body["limit"]]
+        self._emit(Reply(handle, {"ok": True, "records": [t.record() for t in page],
+                                  "more": body["offset"] + body["limit"] < len(chosen)}))
 
     def _op_finished(self, body: dict, handle: int, now: float) -> None:
         if body["study"] not in self.studies:
-            self._emit(_error(handle, "unknown_study", f"unknown study {body['study']!r}"))
+            self._emit(error_reply(handle, "unknown_study", f"unknown study {body['study']!r}"))
             return
         since = body["since"]
         found = sorted((t for t in self.by_study.get(body["study"], [])
@@ -572,7 +451,7 @@ class Dispatch:
         if trial is None:
             return
         if trial.state not in ("interrupted", "failed", "abandoned"):
-            self._emit(_error(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; only "
+            self._emit(error_reply(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; only "
                                                        f"interrupted, failed or abandoned trials can be retried"))
             return
         trial.state, trial.finished = "queued", None
@@ -587,7 +466,7 @@ class Dispatch:
         if trial is None:
             return
         if trial.state in ("done", "abandoned"):
-            self._emit(_error(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; "
+            self._emit(error_reply(handle, "invalid_state", f"trial {trial.trial_id!r} is {trial.state}; "
                                                        f"it cannot be abandoned"))
             return
         reason = body["reason"] or "abandoned by the operator"

@@ -19,7 +19,7 @@ import json
 import sqlite3
 from typing import Iterable
 
-from simreal.broker.dispatch import Instruction, Log, Persist, PersistStudy, Trial
+from simreal.broker.events import Instruction, Log, Persist, PersistStudy, Trial
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS studies (name TEXT PRIMARY KEY, spec TEXT NOT NULL, created REAL NOT NULL);

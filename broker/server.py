@@ -2,7 +2,8 @@
 
 Zenoh callbacks only enqueue (REFERENCE.md §9: callbacks must not block and run one at a time); one
 core thread takes each event, steps the state machine, commits the step's ledger writes, and only then
-sends the step's replies. A tick every `TICK` seconds expires leases and held long-polls.
+sends the step's replies. Events that arrive while one step commits are stepped together and share
+one commit (group commit: still nothing is acknowledged before it is durable). A tick every `TICK` seconds expires leases and held long-polls.
 """
 from __future__ import annotations
 
@@ -15,13 +16,15 @@ from typing import Any
 
 import zenoh
 
-from simreal.broker.dispatch import Dispatch, Reply, Request, Tick, WorkerAlive, WorkerGone
+from simreal.broker.dispatch import Dispatch
+from simreal.broker.events import Reply, Request, Tick, WorkerAlive, WorkerGone
 from simreal.broker.ledger import Ledger
 from simreal.protocol import keys
 from simreal.protocol.messages import FIDELITIES, ProtocolError, decode_request, encode
 
 log = logging.getLogger("simreal.broker")
 TICK = 0.05
+BATCH = 64  # events per group commit
 
 
 class Broker:
@@ -70,24 +73,28 @@ class Broker:
         next_tick = time.time() + TICK
         while not stop.is_set():
             try:
-                kind, item = self._events.get(timeout=max(0.0, next_tick - time.time()))
+                batch = [self._events.get(timeout=max(0.0, next_tick - time.time()))]
             except queue.Empty:
-                kind, item = "tick", None
+                batch = []
+            while batch and len(batch) < BATCH:  # group commit: what already waits shares one commit
+                try:
+                    batch.append(self._events.get_nowait())
+                except queue.Empty:
+                    break
             now = time.time()
-            if kind == "query":
-                event = self._request(item, now)
-            elif kind == "alive":
-                event = self._liveliness(item, now)
-            else:
-                event = None
-            if event is not None:
-                self._step(ledger, event)
+            events = [self._event(kind, item, now) for kind, item in batch]
             if now >= next_tick:
-                self._step(ledger, Tick(now))
+                events.append(Tick(now))
                 next_tick = now + TICK
+            self._step(ledger, [e for e in events if e is not None])
 
-    def _step(self, ledger: Ledger, event: Any) -> None:
-        instructions = self.dispatch.handle(event)
+    def _event(self, kind: str, item: Any, now: float) -> Any:
+        if kind == "query":
+            return self._request(item, now)
+        return self._liveliness(item, now)
+
+    def _step(self, ledger: Ledger, events: list[Any]) -> None:
+        instructions = [ins for event in events for ins in self.dispatch.handle(event)]
         ledger.apply(instructions)  # committed before anything is acknowledged
         for ins in instructions:
             if isinstance(ins, Reply):

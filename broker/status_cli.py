@@ -1,0 +1,42 @@
+"""`simreal status [--json]`: workers (alive, fidelity, current trial) and trial counts per study and state."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from simreal.broker.client import BrokerError, Client
+from simreal.broker.common_cli import add_connection
+from simreal.protocol.messages import STATES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    add_connection(parser)
+    parser.add_argument("--json", action="store_true", help="print JSON")
+
+
+def format_status(status: dict) -> str:
+    lines = [f"robot worker: {status.get('robot') or '-'}    lease: {status.get('lease')} s", "",
+             f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':5} {'CURRENT':22} PROGRESS"]
+    for w in status["workers"]:
+        progress = f"{100 * w['progress']:.0f}%" if w["current"] else ""
+        if w.get("message") and w["current"]:
+            progress += f" {w['message']}"
+        lines.append(f"{w['name']:32} {w['fidelity']:8} {'yes' if w['alive'] else 'no':5} "
+                     f"{w['current'] or '-':22} {progress}")
+    lines += ["", f"{'STUDY':24} " + " ".join(f"{s:>11}" for s in STATES)]
+    for study in sorted(set(status.get("studies", [])) | set(status["counts"])):
+        per = status["counts"].get(study, {})
+        lines.append(f"{study:24} " + " ".join(f"{per.get(s, 0):>11}" for s in STATES))
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
+            status = client.status()
+    except BrokerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(status, indent=2) if args.json else format_status(status))
+    return 0

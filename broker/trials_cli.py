@@ -1,0 +1,141 @@
+"""`simreal trials list|show|retry|abandon|export|submit`: the operator's view of the ledger."""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import sys
+
+from simreal.broker.client import BrokerError, Client, TrialRecord
+from simreal.broker.common_cli import add_connection
+from simreal.protocol.messages import FIDELITIES, STATES
+from simreal.protocol.records import RECORD_FIELDS
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    p = sub.add_parser("list", help="list trials")
+    p.add_argument("--study")
+    p.add_argument("--state", choices=STATES)
+    p.add_argument("--json", action="store_true")
+    p = sub.add_parser("show", help="show one trial with its attempts and reasons")
+    p.add_argument("trial_id")
+    p.add_argument("--json", action="store_true")
+    for name, text in (("retry", "queue an interrupted, failed or abandoned trial again"),
+                       ("abandon", "give a trial up")):
+        p = sub.add_parser(name, help=text)
+        p.add_argument("trial_id")
+        if name == "abandon":
+            p.add_argument("--reason")
+    p = sub.add_parser("export", help="export trials as CSV or JSON")
+    p.add_argument("--study")
+    p.add_argument("--state", choices=STATES)
+    p.add_argument("--format", choices=("csv", "json"), default="csv")
+    p.add_argument("--output", "-o", help="file to write (default stdout)")
+    p = sub.add_parser("submit", help="submit one trial by hand")
+    p.add_argument("--study", required=True)
+    p.add_argument("--fidelity", choices=FIDELITIES, required=True)
+    p.add_argument("--params", required=True, type=parse_params, help="k=v,k=v,...")
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--priority", type=int, default=0)
+    p.add_argument("--trial-id")
+    p.add_argument("--wait", action="store_true", help="wait for the result and print it")
+    p.add_argument("--json", action="store_true")
+    for p in sub.choices.values():
+        add_connection(p)
+
+
+def parse_params(text: str) -> dict[str, float]:
+    params = {}
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise argparse.ArgumentTypeError(f"expected k=v, got {item!r}")
+        try:
+            params[key.strip()] = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{key.strip()}: {value!r} is not a number") from None
+    if not params:
+        raise argparse.ArgumentTypeError("no parameters given")
+    return params
+
+
+def _line(r: TrialRecord) -> str:
+    params = ",".join(f"{k}={v:.6g}" for k, v in r.params.items())
+    cost = "" if r.cost is None else f"{r.cost:.6g}"
+    return f"{r.trial_id:22} {r.study:16} {r.fidelity:5} {r.state:11} {len(r.attempts):>3} {cost:>12} {params}"
+
+
+def _show(r: TrialRecord) -> str:
+    lines = [f"{k}: {getattr(r, k)}" for k in RECORD_FIELDS if k not in ("attempts", "reasons")]
+    lines.append("attempts:")
+    lines += [f"  {a['attempt']}: {a['worker']} started {a['started']:.3f} ended "
+              f"{'-' if a['ended'] is None else format(a['ended'], '.3f')} {a['outcome'] or 'running'}"
+              for a in r.attempts]
+    lines.append("reasons:")
+    lines += [f"  {reason}" for reason in r.reasons]
+    return "\n".join(lines)
+
+
+def export(records: list[TrialRecord], fmt: str) -> str:
+    if fmt == "json":
+        return json.dumps([r.to_dict() for r in records], indent=1)
+    names = sorted({k for r in records for k in r.params})
+    comps = sorted({k for r in records for k in (r.components or {})})
+    out = io.StringIO()
+    writer = csv.writer(out)
+    head = ["trial_id", "study", "fidelity", "state", "attempts", "repeats", "seed", "priority", "cost", "fell",
+            "created", "finished", "duration"]
+    writer.writerow(head + names + [f"component.{c}" for c in comps] + ["costs", "reasons"])
+    for r in records:
+        row = [r.trial_id, r.study, r.fidelity, r.state, len(r.attempts), r.repeats, r.seed, r.priority, r.cost,
+               r.fell, r.created, r.finished, r.duration]
+        row += [r.params.get(k) for k in names] + [(r.components or {}).get(c) for c in comps]
+        row += [json.dumps(r.costs), json.dumps(r.reasons)]
+        writer.writerow(row)
+    return out.getvalue()
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        with Client(args.connect, args.zenoh_config, timeout=args.timeout) as c:
+            return _run(c, args)
+    except BrokerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run(c: Client, args: argparse.Namespace) -> int:
+    if args.action == "list":
+        records = c.trials(args.study, args.state)
+        if args.json:
+            print(json.dumps([r.to_dict() for r in records], indent=1))
+        else:
+            print("\n".join(_line(r) for r in records) if records else "no trials")
+    elif args.action == "show":
+        record = c.get(args.trial_id)
+        print(json.dumps(record.to_dict(), indent=1) if args.json else _show(record))
+    elif args.action == "retry":
+        c.retry(args.trial_id)
+        print(f"trial {args.trial_id} queued again")
+    elif args.action == "abandon":
+        c.abandon(args.trial_id, args.reason)
+        print(f"trial {args.trial_id} abandoned")
+    elif args.action == "export":
+        text = export(c.trials(args.study, args.state), args.format)
+        if args.output:
+            with open(args.output, "w", encoding="utf-8", newline="") as fh:
+                fh.write(text)
+        else:
+            sys.stdout.write(text)
+    elif args.action == "submit":
+        tid = c.submit(args.study, args.fidelity, args.params, args.repeats, args.seed, args.priority, args.trial_id)
+        if not args.wait:
+            print(json.dumps({"trial_id": tid}) if args.json else tid)
+            return 0
+        record = c.wait(tid)
+        print(json.dumps(record.to_dict(), indent=1) if args.json else _show(record))
+        return 0 if record.state == "done" else 1
+    return 0
