@@ -1,0 +1,259 @@
+"""`SerialPlant`: the gait's `Plant` on the robot's CM730 over the serial driver, paced at 100 Hz.
+
+One cycle: `read()` waits for the cycle's start on an absolute schedule t_k = t_0 + k·CONTROL_DT, does
+the bulk read, runs the attitude filter on the IMU (gyro + accelerometer → q) and returns the sensor
+state; `write()` sends the joint targets and stiffness as one SYNC_WRITE (goal ticks, P = 32·stiffness).
+
+Safety (enforced here, whatever the controller does):
+- watchdog: no valid IMU block for `imu_timeout_s` (100 ms), a servo silent as long, status errors that
+  mean hardware trouble (voltage, overheating, overload), checksum errors in `max_bad_cycles`
+  consecutive cycles, or a dead port → `safe_stop()`, then `PlantFault(reason)`;
+- `interrupt` (an Event set by SIGINT/SIGTERM or a broker cancel) → `safe_stop()`, then
+  `PlantInterrupted(reason)` at the next cycle;
+- `safe_stop()`: "crouch" ramps to a crouch over `crouch_s` and holds it with torque; "torque-off"
+  makes every servo limp. It never raises.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from simreal.workers.gait.joints import JOINT_INDEX, N_JOINTS
+from simreal.workers.gait.plant import CONTROL_DT, JointCommand, SensorState
+from simreal.workers.robot import protocol1 as p1
+from simreal.workers.robot import registers as reg
+from simreal.workers.robot.attitude import AttitudeFilter
+from simreal.workers.robot.driver import Cm730Driver, LinkError, LinkTimeout
+
+SAFE_STATES = ("crouch", "torque-off")
+HARDWARE_ERRORS = 0x01 | 0x04 | 0x20  # input voltage, overheating, overload
+
+
+class PlantFault(Exception):
+    """The plant stopped the robot for a safety reason (watchdog, link, servo error)."""
+
+
+class PlantInterrupted(Exception):
+    """The plant stopped the robot because it was asked to (Ctrl-C, SIGTERM, cancel)."""
+
+
+def crouch_pose(extension: float = 0.4) -> np.ndarray:
+    """Both legs bent to leg extension η (REFERENCE.md §4: α = −acos(1 − η), hip pitch = ankle pitch
+    = α, knee = −2α), everything else at zero: low centre of mass, knees forward."""
+    alpha = -np.arccos(1.0 - extension)
+    q = np.zeros(N_JOINTS)
+    for side in ("left", "right"):
+        q[JOINT_INDEX[f"{side}_hip_pitch"]] = alpha
+        q[JOINT_INDEX[f"{side}_knee"]] = -2 * alpha
+        q[JOINT_INDEX[f"{side}_ankle_pitch"]] = alpha
+    return q
+
+
+class RealTimeClock:
+    def now(self) -> float:
+        return time.monotonic()
+
+    def sleep_until(self, t: float) -> None:
+        delay = t - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+
+@dataclass
+class PlantStats:
+    cycles: int = 0
+    late_cycles: int = 0  # cycles that began more than one period behind schedule
+    missing_imu: int = 0
+    cycle_starts: list[float] | None = None
+
+
+class SerialPlant:
+    def __init__(
+        self,
+        driver: Cm730Driver,
+        calibration: reg.ServoCalibration = reg.DEFAULT_CALIBRATION,
+        safe_state: str = "crouch",
+        clock=None,
+        start_pose: np.ndarray | None = None,
+        attitude: AttitudeFilter | None = None,
+        imu_timeout_s: float = 0.1,
+        max_bad_cycles: int = 5,
+        ramp_s: float = 0.5,
+        settle_s: float = 0.5,
+        crouch_s: float = 1.0,
+        interrupt: threading.Event | None = None,
+        record_cycles: bool = False,
+    ) -> None:
+        if safe_state not in SAFE_STATES:
+            raise ValueError(f"safe state {safe_state!r}: use one of {', '.join(SAFE_STATES)}")
+        self.driver = driver
+        self.calibration = calibration
+        self.safe_state = safe_state
+        self.clock = clock or RealTimeClock()
+        if start_pose is None:
+            from simreal.workers.sim.pybullet_plant import default_initial_positions
+
+            start_pose = default_initial_positions()
+        self.start_pose = np.asarray(start_pose, float)
+        self.filter = attitude or AttitudeFilter()
+        self.imu_timeout_s = imu_timeout_s
+        self.max_bad_cycles = max_bad_cycles
+        self.ramp_s, self.settle_s, self.crouch_s = ramp_s, settle_s, crouch_s
+        self.interrupt = interrupt or threading.Event()
+        self.interrupt_reason = "interrupted"
+        self.stats = PlantStats(cycle_starts=[] if record_cycles else None)
+        self.stopped = False
+        self.safe_state_reached = False
+        self._positions = self.start_pose.copy()
+        self._targets = self.start_pose.copy()
+        self._next = 0.0
+        self._t0 = 0.0
+        self._last_imu = 0.0
+        self._last_servo: dict[int, float] = {}
+        self._bad_cycles = 0
+        self._checksum_seen = 0
+
+    # --- the Plant interface ----------------------------------------------------------------------
+
+    def reset(self) -> SensorState:
+        """Power the servos, take over from where the robot stands, ramp to the start pose, let the
+        attitude filter settle, and start the trial clock."""
+        self.stopped = False
+        self.safe_state_reached = False
+        try:
+            self.driver.set_dxl_power(True)
+        except (LinkTimeout, LinkError, p1.ServoError) as exc:
+            raise PlantFault(f"CM730 (ID {reg.CM730_ID}) does not answer: {exc}") from exc
+        now = self.clock.now()
+        self._next = now + 2 * CONTROL_DT  # let the board bring the servos up
+        self._last_imu = now
+        self._last_servo = {sid: now for sid in self.driver.servo_ids}
+        self._bad_cycles = 0
+        self._checksum_seen = self.driver.checksum_errors
+        reading = self._cycle()
+        while reading.imu_block is None or len(reading.positions) < len(self.driver.servo_ids):
+            reading = self._cycle()  # the watchdog ends this after imu_timeout_s
+        present = self._positions.copy()
+        self.filter.reset(self.driver.map.acc_from_block(reading.imu_block))
+        self.write(JointCommand(present, np.ones(N_JOINTS)))
+        self.driver.set_torque(True)
+        ramp = max(1, round(self.ramp_s / CONTROL_DT))
+        for k in range(1, ramp + 1):
+            self._cycle()
+            s = k / ramp
+            self.write(JointCommand((1 - s) * present + s * self.start_pose, np.ones(N_JOINTS)))
+        for _ in range(max(1, round(self.settle_s / CONTROL_DT))):
+            self._cycle()
+            self.write(JointCommand(self.start_pose, np.ones(N_JOINTS)))
+        self._t0 = self._next
+        return self.read()
+
+    def read(self) -> SensorState:
+        reading = self._cycle()
+        gyro = self.driver.map.gyro_from_block(reading.imu_block)
+        return SensorState(
+            t=round(self._next - CONTROL_DT - self._t0, 9),
+            orientation=self.filter.q.copy(),
+            gyro=gyro,
+            joint_positions=self._positions.copy(),
+            trunk_height=None,
+            extra={"cycle_ms": (reading.t_done - reading.t_sent) * 1e3},
+        )
+
+    def write(self, command: JointCommand) -> None:
+        if self.stopped:
+            return  # after a safe stop the controller no longer moves the robot
+        positions = np.asarray(command.positions, float)
+        if positions.shape != (N_JOINTS,):
+            raise ValueError(f"command.positions must have shape ({N_JOINTS},)")
+        self._targets = positions
+        goals = self.calibration.to_ticks(positions)
+        gains = reg.stiffness_to_p_gain(command.stiffness)
+        try:
+            self.driver.write_cycle(goals, gains)
+        except LinkError as exc:
+            self._fault(f"serial link lost: {exc}")
+
+    def safe_stop(self) -> None:
+        """Bring the robot to its safe state; never raises (the link may be dead already)."""
+        self.stopped = True
+        try:
+            if self.safe_state == "torque-off":
+                self.driver.set_torque(False)
+            else:
+                start, goal = self._targets.copy(), crouch_pose()
+                steps = max(1, round(self.crouch_s / CONTROL_DT))
+                t = self.clock.now()
+                for k in range(1, steps + 1):
+                    s = k / steps
+                    q = (1 - s) * start + s * goal
+                    self.driver.write_cycle(self.calibration.to_ticks(q), reg.stiffness_to_p_gain(np.ones(N_JOINTS)))
+                    t += CONTROL_DT
+                    self.clock.sleep_until(t)
+            self.safe_state_reached = True
+        except Exception:  # noqa: BLE001 - a dead link: nothing more can be done from here
+            self.safe_state_reached = False
+
+    def close(self) -> None:
+        self.driver.close()
+
+    # --- one paced cycle with the watchdog ----------------------------------------------------------
+
+    def _cycle(self):
+        if self.interrupt.is_set():
+            self.safe_stop()
+            raise PlantInterrupted(self.interrupt_reason)
+        now = self.clock.now()
+        if now > self._next + CONTROL_DT:
+            self.stats.late_cycles += 1
+            self._next = now  # do not try to catch up with a burst of cycles
+        self.clock.sleep_until(self._next)
+        start = self.clock.now()
+        if self.stats.cycle_starts is not None:
+            self.stats.cycle_starts.append(start)
+        self._next += CONTROL_DT
+        try:
+            reading = self.driver.read_cycle()
+        except LinkError as exc:
+            self._fault(f"serial link lost: {exc}")
+        self.stats.cycles += 1
+        self._watchdog(reading, start)
+        return reading
+
+    def _watchdog(self, reading, now: float) -> None:
+        for device_id, error in reading.errors.items():
+            if error & HARDWARE_ERRORS:
+                try:
+                    p1.raise_for_status(device_id, error)
+                except p1.ServoError as exc:
+                    self._fault(str(exc))
+        if reading.imu_block is not None:
+            self._last_imu = now
+            acc = self.driver.map.acc_from_block(reading.imu_block)
+            gyro = self.driver.map.gyro_from_block(reading.imu_block)
+            self.filter.update(gyro, acc, CONTROL_DT)
+        else:
+            self.stats.missing_imu += 1
+            if now - self._last_imu >= self.imu_timeout_s - 1e-9:
+                self._fault(f"watchdog: no valid IMU packet from the CM730 for "
+                            f"{(now - self._last_imu) * 1e3:.0f} ms")
+        for sid, ticks in reading.positions.items():
+            self._last_servo[sid] = now
+            i = self.driver.servo_ids.index(sid)
+            self._positions[i] = self.calibration.to_radians(np.array([ticks]))[0]
+        for sid, last in self._last_servo.items():
+            if now - last >= self.imu_timeout_s - 1e-9:
+                self._fault(f"watchdog: no valid status from servo {sid} for {(now - last) * 1e3:.0f} ms")
+        errors = self.driver.checksum_errors
+        self._bad_cycles = self._bad_cycles + 1 if errors > self._checksum_seen else 0
+        self._checksum_seen = errors
+        if self._bad_cycles >= self.max_bad_cycles:
+            self._fault(f"watchdog: checksum errors in {self._bad_cycles} consecutive cycles "
+                        f"({errors} in all)")
+
+    def _fault(self, reason: str) -> None:
+        self.safe_stop()
+        raise PlantFault(reason)
