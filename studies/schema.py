@@ -9,7 +9,8 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
     [fidelities.sim]  cost = w_sim (10), repeats = N (3), enabled = true
     [fidelities.real] cost = w_real (50), repeats = 1, enabled = true
     [model]           lengthscale_fraction l/x_range (1/8), alpha (0.25), sigma_sim, sigma_error,
-                      mean_sim, mean_error, noise_sim, noise_real (std), representers (50),
+                      mean_sim, mean_error, noise_sim, noise_error (std; σ²_real = σ²_sim + σ²_ε),
+                      representers (50),
                       hyperparameters = "fixed" | "fit"
     [termination]     velocity v (0.9), threshold, min_iterations, max_iterations
     [budget]          max_sim_trials, max_real_trials, max_cost (Σ w_i over told trials)
@@ -45,8 +46,8 @@ class Model:
     sigma_error: float = 2.07
     mean_sim: float = 53.3502
     mean_error: float = -37.1385
-    noise_sim: float = 0.1
-    noise_real: float = 0.2
+    noise_sim: float = 0.001
+    noise_error: float = 0.05
     representers: int = 50
     hyperparameters: str = "fixed"
 
@@ -212,7 +213,7 @@ def parse_study(text: str, source_name: str = "<study>") -> Study:
     pos, nonneg, posint = {"positive": True}, {"nonneg": True}, {"positive": True, "integer": True}
     model = _parse_dataclass(Model, _table(data, "model"), "model", {
         "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
-        "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_real": pos, "representers": posint})
+        "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_error": pos, "representers": posint})
     if model.hyperparameters not in ("fixed", "fit"):
         raise StudyError(f"model.hyperparameters must be 'fixed' or 'fit', not {model.hyperparameters!r}")
     termination = _parse_dataclass(Termination, _table(data, "termination"), "termination", {
