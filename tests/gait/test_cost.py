@@ -26,10 +26,12 @@ def test_penalty_is_the_papers_logistic():
 
 
 def test_stability_integral_is_the_l1_integral():
-    s = StabilityIntegral(0.01)
+    s, s_seconds = StabilityIntegral(0.01), StabilityIntegral(0.01, time_unit=1.0)
     for e in [0.1, -0.2, 0.0, 0.05]:
         s.add(e)
-    assert s.value == pytest.approx(0.01 * 0.35)
+        s_seconds.add(e)
+    assert s.value == pytest.approx(0.35)  # rad·cycles: Σ|e_P|
+    assert s_seconds.value == pytest.approx(0.01 * 0.35)  # rad·s: Σ|e_P|·dt
 
 
 def test_fall_cost_is_bounded_and_earlier_falls_cost_more():

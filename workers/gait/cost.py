@@ -2,7 +2,11 @@
 
 Stability of the studied plane i (sagittal → fused pitch, lateral → fused roll) over the walk [0, T]:
 
-    S_i = ∫₀ᵀ ‖e_P,i‖₁ dt ≈ Σ_n |e_P,i[n]|·dt
+    S_i = c · ∫₀ᵀ ‖e_P,i‖₁ dt ≈ c · Σ_n |e_P,i[n]|·Δt
+
+with the time unit c = 1/Δt (Δt = 0.01 s, the control cycle) by default, i.e. S in rad·cycles = Σ_n |e_P|.
+This puts S on the paper's scale (its sim prior mean μ_sim = 53.35, costs 9–16 with a penalty of up to
+s = 7.5; in rad·s our costs would be ≈ 0.3 and ν would be the whole landscape).
 
 Penalty on the parameters x ∈ [0, x_max] (logistic, λ = 0.75, s = 7.5, γ = 6 in the paper):
 
@@ -74,8 +78,8 @@ class FallThresholds:
 class FallCost:
     """S_fall = F₀ + r·(T − t_f) + min(S(t_f), r·t_f), bounded by F₀ + r·T."""
 
-    offset: float = 2.0  # F₀, rad·s
-    rate: float = 0.15  # r, rad: the worst mean |e_P| credited for the rest of the sequence
+    offset: float = 40.0  # F₀, in units of S
+    rate: float = 6.0  # r, units of S per second: the worst rate credited for the rest of the sequence
 
     def __call__(self, stability_so_far: float, t_fall: float, duration: float) -> float:
         t_fall = min(max(t_fall, 0.0), duration)
@@ -86,14 +90,15 @@ class FallCost:
 
 
 class StabilityIntegral:
-    """S = Σ |e_P[n]|·dt, accumulated one cycle at a time."""
+    """S = c · Σ |e_P[n]|·dt, accumulated one cycle at a time (c = 1/dt by default: rad·cycles)."""
 
-    def __init__(self, dt: float) -> None:
+    def __init__(self, dt: float, time_unit: float | None = None) -> None:
         self.dt = dt
+        self.scale = dt * (1.0 / dt if time_unit is None else time_unit)
         self.value = 0.0
 
     def add(self, e_p: float) -> None:
-        self.value += abs(e_p) * self.dt
+        self.value += abs(e_p) * self.scale
 
 
 def walk_stability(stability: float, fell: bool, t_end: float, duration: float, fall_cost: FallCost) -> float:

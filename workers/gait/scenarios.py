@@ -1,0 +1,161 @@
+"""Study scenarios: which gains are learned, their bounds, and everything else held fixed.
+
+A scenario maps a parameter vector x ∈ [0, x_max] onto the gain matrix K_a (`GainMatrix`): each
+parameter adds its value, times a fixed sign, to one entry (action component, PID term). Everything
+else — the fixed lateral gains that keep the robot from falling sideways while sagittal gains are
+studied, the expected angles and deadbands, the walking sequence, the fall thresholds and fall cost,
+the penalty ν — is fixed per scenario, so that a sim trial and a real trial differ only in the plant.
+
+Scenarios (the paper's two, "Scenarios"):
+- `ankle2d`:  x = (ankle_tilt.p, ankle_tilt.d) → ankle_y ← K_P e_P,pitch + K_D e_D,pitch
+- `arm_ankle4d`: x = (arm_swing.p, arm_swing.d, ankle_tilt.p, ankle_tilt.d) → additionally
+  arm_y ← K_P e_P,pitch + K_D e_D,pitch
+Both study the sagittal plane: J = ∫|e_P,pitch| dt + ν(x).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from simreal.workers.gait.cost import PAPER_PENALTY, FallCost, FallThresholds, Penalty
+from simreal.workers.gait.feedback import FeedbackConfig, GainMatrix, PlaneConfig
+from simreal.workers.gait.open_loop import GaitConfig
+from simreal.workers.gait.sequence import WalkSequence
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One studied gain: x_i ∈ [0, upper] enters K_a[action, term] with `sign`."""
+
+    name: str
+    upper: float
+    action: str  # CorrectiveActions component, e.g. "ankle_y"
+    term: str  # PID term, e.g. "pitch.p"
+    sign: float = 1.0
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    parameters: tuple[Parameter, ...]
+    plane: str  # "pitch" (sagittal) or "roll" (lateral): the plane of the stability integral
+    expert: dict[str, float]
+    expert_doc: str
+    fixed_gains: dict[tuple[str, str], float] = field(default_factory=dict)
+    bias: dict[str, float] = field(default_factory=dict)
+    feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
+    gait: dict[str, float] = field(default_factory=dict)  # GaitConfig overrides
+    sequence: WalkSequence = field(default_factory=WalkSequence)
+    fall: FallThresholds = field(default_factory=FallThresholds)
+    fall_cost: FallCost = field(default_factory=FallCost)
+    penalty: Penalty = PAPER_PENALTY
+
+    # ---------------------------------------------------------------- parameters
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    @property
+    def bounds(self) -> dict[str, tuple[float, float]]:
+        return {p.name: (0.0, p.upper) for p in self.parameters}
+
+    @property
+    def x_max(self) -> np.ndarray:
+        return np.array([p.upper for p in self.parameters])
+
+    def validate(self, params: dict[str, float]) -> dict[str, float]:
+        """Check names (all required, none unknown) and values (finite); return {name: float} in order.
+
+        Values outside [0, x_max] are allowed (an operator may probe them) — ν(x) prices them."""
+        unknown = sorted(set(params) - set(self.names))
+        if unknown:
+            raise ValueError(f"scenario {self.name!r} has no parameter {', '.join(map(repr, unknown))}; "
+                             f"its parameters are {', '.join(self.names)}")
+        missing = [n for n in self.names if n not in params]
+        if missing:
+            raise ValueError(f"scenario {self.name!r} needs a value for {', '.join(missing)}")
+        out = {}
+        for n in self.names:
+            try:
+                v = float(params[n])
+            except (TypeError, ValueError):
+                raise ValueError(f"parameter {n!r}: {params[n]!r} is not a number") from None
+            if not np.isfinite(v):
+                raise ValueError(f"parameter {n!r}: {v} is not finite")
+            out[n] = v
+        return out
+
+    def vector(self, params: dict[str, float]) -> np.ndarray:
+        p = self.validate(params)
+        return np.array([p[n] for n in self.names])
+
+    def gain_matrix(self, params: dict[str, float]) -> GainMatrix:
+        """K_a = fixed gains + Σ_i sign_i x_i E[action_i, term_i], with the scenario's biases."""
+        p = self.validate(params)
+        gains = dict(self.fixed_gains)
+        for par in self.parameters:
+            key = (par.action, par.term)
+            gains[key] = gains.get(key, 0.0) + par.sign * p[par.name]
+        return GainMatrix(gains, self.bias)
+
+    def penalty_of(self, params: dict[str, float]) -> float:
+        return self.penalty(self.vector(params), self.x_max)
+
+    def gait_config(self) -> GaitConfig:
+        return dataclasses.replace(GaitConfig(), **self.gait)
+
+    def zero(self) -> dict[str, float]:
+        return {n: 0.0 for n in self.names}
+
+    def with_sequence(self, **changes) -> "Scenario":
+        """The same scenario with a changed walking sequence (e.g. a shorter walk for tests)."""
+        return dataclasses.replace(self, sequence=dataclasses.replace(self.sequence, **changes))
+
+
+# ---------------------------------------------------------------- shared settings
+_LATERAL = PlaneConfig(mean_n=10, deadband_p=0.01, d_n=20, deadband_d=0.05)
+_SAGITTAL = PlaneConfig(expected_offset=0.0, mean_n=10, deadband_p=0.01, d_n=20, deadband_d=0.0)
+_FIXED_LATERAL = {("hip_x", "roll.p"): 0.0}
+
+ANKLE_TILT_P = Parameter("ankle_tilt.p", 1.0, "ankle_y", "pitch.p",
+                         doc="ankle tilt P gain: both feet's angle Y per rad of e_P,pitch")
+ANKLE_TILT_D = Parameter("ankle_tilt.d", 0.2, "ankle_y", "pitch.d",
+                         doc="ankle tilt D gain: rad of foot angle Y per rad/s of e_D,pitch")
+ARM_SWING_P = Parameter("arm_swing.p", 4.0, "arm_y", "pitch.p",
+                        doc="arm swing P gain: both arms' angle Y per rad of e_P,pitch")
+ARM_SWING_D = Parameter("arm_swing.d", 0.8, "arm_y", "pitch.d",
+                        doc="arm swing D gain: rad of arm angle Y per rad/s of e_D,pitch")
+
+ANKLE2D = Scenario(
+    name="ankle2d",
+    description="P and D gains of the ankle-tilt corrective action (sagittal), lateral plane held by fixed gains",
+    parameters=(ANKLE_TILT_P, ANKLE_TILT_D),
+    plane="pitch",
+    expert={"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0},
+    expert_doc="to be measured",
+    fixed_gains=_FIXED_LATERAL,
+    feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
+)
+
+ARM_ANKLE4D = Scenario(
+    name="arm_ankle4d",
+    description="P and D gains of the arm-swing and ankle-tilt corrective actions (sagittal)",
+    parameters=(ARM_SWING_P, ARM_SWING_D, ANKLE_TILT_P, ANKLE_TILT_D),
+    plane="pitch",
+    expert={"arm_swing.p": 1.0, "arm_swing.d": 0.0, "ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0},
+    expert_doc="to be measured",
+    fixed_gains=_FIXED_LATERAL,
+    feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
+)
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (ANKLE2D, ARM_ANKLE4D)}
+
+
+def get_scenario(name: str) -> Scenario:
+    if name not in SCENARIOS:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}")
+    return SCENARIOS[name]

@@ -1,0 +1,89 @@
+"""`simreal trial`: run one trial here — in simulation (default) or on a robot over its serial port.
+
+    simreal trial --scenario ankle2d --params ankle_tilt.p=0.5,ankle_tilt.d=0.1 [--repeats N] [--seed S]
+                  [--jobs J] [--gui] [--json]
+    simreal trial --fidelity real --port /dev/ttyUSB0 [--baud B] [--no-confirm] --scenario ... --params ...
+
+`--params expert` / `--params zero` use the scenario's expert or zero gains.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def parse_params(text: str) -> dict[str, float]:
+    """"a=1,b=2.5" → {"a": 1.0, "b": 2.5}; a clear ValueError otherwise."""
+    out: dict[str, float] = {}
+    for item in filter(None, (s.strip() for s in text.split(","))):
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--params: {item!r} is not NAME=VALUE")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--params: {name.strip()}={value!r} is not a number") from None
+        if name.strip() in list(out)[:-1]:
+            raise ValueError(f"--params: {name.strip()} given twice")
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenario", default="ankle2d", help="scenario name (ankle2d, arm_ankle4d)")
+    parser.add_argument("--params", default="zero",
+                        help="NAME=VALUE,... (all of the scenario's parameters), or 'expert' or 'zero'")
+    parser.add_argument("--fidelity", choices=("sim", "real"), default="sim")
+    parser.add_argument("--repeats", type=int, default=1, help="sim repeats N (the trial cost is their mean + ν)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--jobs", type=int, default=1, help="processes for the sim repeats")
+    parser.add_argument("--gui", action="store_true", help="watch the sim trial in PyBullet's viewer (J = 1)")
+    parser.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    parser.add_argument("--port", help="serial port of the robot (--fidelity real)")
+    parser.add_argument("--baud", type=int, default=1_000_000)
+    parser.add_argument("--no-confirm", action="store_true", help="do not ask the operator before walking")
+
+
+def _params(scenario, text: str) -> dict[str, float]:
+    if text == "expert":
+        return dict(scenario.expert)
+    if text == "zero":
+        return scenario.zero()
+    return scenario.validate(parse_params(text))
+
+
+def run(args: argparse.Namespace) -> int:
+    from simreal.workers.gait.scenarios import get_scenario
+
+    try:
+        scenario = get_scenario(args.scenario)
+        params = _params(scenario, args.params)
+        if args.repeats < 1 or args.jobs < 1:
+            raise ValueError("--repeats and --jobs must be ≥ 1")
+    except ValueError as exc:
+        print(f"simreal trial: {exc}", file=sys.stderr)
+        return 2
+    if args.fidelity == "real":
+        if not args.port:
+            print("simreal trial: --fidelity real needs --port PATH", file=sys.stderr)
+            return 2
+        try:
+            from simreal.workers.robot.real_trial import run_real_trial
+        except ImportError as exc:
+            print(f"simreal trial: real trials are not available yet "
+                  f"(simreal.workers.robot.real_trial.run_real_trial: {exc})", file=sys.stderr)
+            return 3
+        result = run_real_trial(scenario=scenario.name, params=params, port=args.port, baud=args.baud,
+                                confirm=not args.no_confirm, seed=args.seed)
+    else:
+        from simreal.workers.sim.trial import run_sim_trial
+
+        result = run_sim_trial(scenario, params, repeats=args.repeats, seed=args.seed, jobs=args.jobs,
+                               gui=args.gui)
+    if args.json:
+        print(json.dumps(result, default=float))
+    else:
+        fell = f", fell in {result.get('falls', int(result['fell']))} of {len(result['costs'])}" if result["fell"] else ""
+        print(f"{scenario.name} {params}: cost {result['cost']:.4f} (stability {result['stability']:.4f} + "
+              f"penalty {result['penalty']:.4f}){fell}")
+    return 0
