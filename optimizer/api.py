@@ -1,0 +1,277 @@
+"""ask/tell facade of Multi-Fidelity Entropy Search (Marco et al. 2017; Rodriguez et al. 2018).
+
+    x_{t+1}, i = argmax_{x ∈ X, i ∈ {sim, real}} ΔH_i(x) / w_i,
+with ΔH the expected drop of the entropy of p_min over J_real = J_sim + ε (entropy_search), conditioned
+on the told trials and on the pending ones (asked, not yet told: their covariance update needs no value).
+
+State is the ordered list of tells (plus the pending points); each ask draws its random numbers from
+(seed, number of tells, number of pending), so replaying the same tells with the same seed gives the
+same next ask (restart-safety for the daemon that rebuilds from the ledger).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .acquisition_opt import maximize
+from .entropy_search import EntropySearch
+from .fall_model import FallModel
+from .gp import MultiFidelityGP
+from .hyperfit import fit_hyperparameters
+from .kernels import MultiFidelityKernel
+from .termination import EntropyTermination
+
+FIDELITIES: dict[str, float] = {"sim": 0.0, "real": 1.0}
+
+
+class NoFeasiblePoint(RuntimeError):
+    """No point satisfies the constraints of an ask (e.g. every real candidate is predicted to fall)."""
+
+
+@dataclass(frozen=True)
+class Suggestion:
+    """x: parameters; fidelity: "sim" | "real"; gain: ΔH; gain_per_cost: ΔH/w of the chosen fidelity;
+    gains: ΔH_i/w_i per fidelity compared (what the choice maximized); raw_gains: ΔH_i per fidelity;
+    candidates: the best x per fidelity; entropy: H(p_min) before the step; timings: seconds per phase."""
+
+    x: np.ndarray
+    fidelity: str
+    gain: float
+    gain_per_cost: float
+    gains: dict[str, float]
+    raw_gains: dict[str, float]
+    candidates: dict[str, np.ndarray]
+    entropy: float
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class _Told:
+    x: np.ndarray  # original units
+    fidelity: str
+    y: float
+    fell: bool
+
+
+class MultiFidelityEntropySearch:
+    """MF-ES over a box. Inputs are scaled to the unit cube internally; lengthscales are range fractions."""
+
+    def __init__(
+        self,
+        bounds: list[tuple[float, float]] | np.ndarray,
+        costs: dict[str, float] | None = None,
+        seed: int = 0,
+        *,
+        lengthscale_fraction: float | list[float] = 0.125,
+        alpha: float = 0.25,
+        sigma_sim: float = 2.48,
+        sigma_error: float = 2.07,
+        mean_sim: float = 53.3502,
+        mean_error: float = -37.1385,
+        noise_sim: float = 0.001,
+        noise_error: float = 0.05,
+        n_representers: int = 50,
+        n_innovations: int = 100,
+        n_starts: int = 256,
+        hyperparameters: str = "fixed",
+        refit_every: int = 5,
+        termination_threshold: float = 1e-3,
+        termination_velocity: float = 0.9,
+        min_iterations: int = 20,
+        max_iterations: int = 300,
+        fall_prior_probability: float = 0.1,
+    ):
+        b = np.asarray(bounds, dtype=float)
+        if b.ndim != 2 or b.shape[1] != 2 or len(b) == 0:
+            raise ValueError("bounds must be a non-empty list of (low, high) pairs")
+        if not np.all(np.isfinite(b)) or np.any(b[:, 1] <= b[:, 0]):
+            raise ValueError("every bound needs finite low < high")
+        costs = dict(costs if costs is not None else {"sim": 10.0, "real": 50.0})
+        for name, w in costs.items():
+            if name not in FIDELITIES:
+                raise ValueError(f"unknown fidelity {name!r} in costs: expected 'sim' and/or 'real'")
+            if not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+                raise ValueError(f"cost of {name!r} must be a finite number > 0, got {w!r}")
+        if "real" not in costs:
+            raise ValueError("costs must include 'real': p_min lives on the real cost")
+        if hyperparameters not in ("fixed", "fit"):
+            raise ValueError("hyperparameters must be 'fixed' or 'fit'")
+        if n_representers < 2 or n_innovations < 1 or n_starts < 1:
+            raise ValueError("need n_representers >= 2, n_innovations >= 1, n_starts >= 1")
+        self.bounds = b
+        self.dim = len(b)
+        self.costs = {k: float(v) for k, v in costs.items()}
+        self.seed = int(seed)
+        self.prior_kernel = MultiFidelityKernel.build(
+            self.dim, lengthscale_fraction, alpha, sigma_sim, sigma_error, mean_sim, mean_error,
+            noise_sim, noise_error)
+        self.gp = MultiFidelityGP(self.prior_kernel, self.dim)
+        self.n_representers, self.n_innovations, self.n_starts = n_representers, n_innovations, n_starts
+        self.hyperparameters, self.refit_every = hyperparameters, max(1, int(refit_every))
+        self.termination = EntropyTermination(termination_threshold, termination_velocity,
+                                              min_iterations, max_iterations)
+        fall_kernel = MultiFidelityKernel.build(self.dim, lengthscale_fraction, alpha, 1.5, 0.75, 0, 0, 0, 0)
+        self._fall = FallModel(fall_kernel, fall_prior_probability)
+        self._fall_dirty = False
+        self.told: list[_Told] = []
+        self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
+        self.history: list[dict[str, Any]] = []
+
+    # ---- inputs -------------------------------------------------------------------------------
+    def _to_unit(self, x: Any, what: str = "x") -> np.ndarray:
+        try:
+            arr = np.asarray(x, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"{what} must be a sequence of {self.dim} numbers, got {x!r}") from None
+        if arr.shape != (self.dim,):
+            raise ValueError(f"{what} must have {self.dim} values, got {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{what} must be finite, got {arr.tolist()}")
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        tol = 1e-9 * (hi - lo)
+        if np.any(arr < lo - tol) or np.any(arr > hi + tol):
+            raise ValueError(f"{what} = {arr.tolist()} is outside the bounds {self.bounds.tolist()}")
+        return np.clip((arr - lo) / (hi - lo), 0.0, 1.0)
+
+    def _from_unit(self, u: np.ndarray) -> np.ndarray:
+        return self.bounds[:, 0] + np.asarray(u) * (self.bounds[:, 1] - self.bounds[:, 0])
+
+    def _check_fidelity(self, fidelity: Any) -> str:
+        if fidelity not in self.costs:
+            raise ValueError(f"unknown fidelity {fidelity!r}: expected one of {sorted(self.costs)}")
+        return fidelity
+
+    # ---- pending ------------------------------------------------------------------------------
+    @property
+    def pending(self) -> list[tuple[np.ndarray, str]]:
+        """Points asked (or added) and not yet told or forgotten: (x, fidelity) in original units."""
+        return [(self._from_unit(u), f) for u, f in self._pending]
+
+    def add_pending(self, x: Any, fidelity: str) -> None:
+        self._pending.append((self._to_unit(x), self._check_fidelity(fidelity)))
+
+    def _find_pending(self, u: np.ndarray, fidelity: str) -> int | None:
+        for i, (p, f) in enumerate(self._pending):
+            if f == fidelity and np.allclose(p, u, rtol=0.0, atol=1e-9):
+                return i
+        return None
+
+    def forget_pending(self, x: Any, fidelity: str) -> None:
+        """Drop a pending point that will not return a value (a failed trial)."""
+        i = self._find_pending(self._to_unit(x), self._check_fidelity(fidelity))
+        if i is None:
+            raise KeyError(f"no pending {fidelity} point at {np.asarray(x).tolist()}")
+        del self._pending[i]
+
+    # ---- tell ---------------------------------------------------------------------------------
+    def tell(self, x: Any, fidelity: str, y: Any, fell: bool = False) -> None:
+        """Condition on y at (x, fidelity); y must be finite (a fall is told as its bounded cost)."""
+        fidelity = self._check_fidelity(fidelity)
+        u = self._to_unit(x)
+        if isinstance(y, bool) or not isinstance(y, (int, float, np.integer, np.floating)):
+            raise ValueError(f"y must be a real number, got {y!r}")
+        if not math.isfinite(float(y)):
+            raise ValueError(f"y must be finite, got {y!r} (tell a fall as its bounded cost)")
+        i = self._find_pending(u, fidelity)
+        if i is not None:
+            del self._pending[i]
+        self.gp.add(u, FIDELITIES[fidelity], float(y))
+        self.told.append(_Told(self._from_unit(u), fidelity, float(y), bool(fell)))
+        self._fall_dirty = True
+        for h in reversed(self.history):
+            if h["y"] is None and h["fidelity"] == fidelity and np.allclose(h["u"], u, atol=1e-9):
+                h["y"] = float(y)
+                break
+        if self.hyperparameters == "fit" and len(self.told) % self.refit_every == 0:
+            self.gp.set_kernel(fit_hyperparameters(self.gp, self.prior_kernel))
+
+    # ---- models -------------------------------------------------------------------------------
+    def fall_probability(self, x: Any) -> np.ndarray:
+        """P(fall) of real trials at points x (m, d) in original units, from the told `fell` flags."""
+        arr = np.atleast_2d(np.asarray(x, dtype=float))
+        u = np.array([self._to_unit(row) for row in arr])
+        return self._fall_prob_unit(u)
+
+    def _fall_prob_unit(self, u: np.ndarray) -> np.ndarray:
+        if self._fall_dirty:
+            told = self.told
+            self._fall.fit(self.gp.x, np.array([FIDELITIES[t.fidelity] for t in told]),
+                           np.array([t.fell for t in told], bool))
+            self._fall_dirty = False
+        return self._fall.probability(u, 1.0)
+
+    def _posterior(self, with_pending: bool = True):
+        if with_pending and self._pending:
+            px = np.array([p for p, _ in self._pending])
+            pd = np.array([FIDELITIES[f] for _, f in self._pending])
+            return self.gp.posterior(px, pd)
+        return self.gp.posterior()
+
+    def _rng(self, salt: int) -> np.random.Generator:
+        return np.random.default_rng([self.seed, len(self.told), len(self._pending), salt])
+
+    # ---- ask ----------------------------------------------------------------------------------
+    def ask(self, fidelity: str | None = None, max_fall_probability: float | None = None) -> Suggestion:
+        """The argmax over x (and over fidelities unless one is given) of ΔH/w; registers it as pending.
+
+        max_fall_probability restricts real candidates to P(fall) <= p; NoFeasiblePoint if none is found.
+        """
+        names = [self._check_fidelity(fidelity)] if fidelity is not None else sorted(self.costs)
+        if max_fall_probability is not None and not 0.0 <= float(max_fall_probability) <= 1.0:
+            raise ValueError("max_fall_probability must be in [0, 1]")
+        t0 = time.perf_counter()
+        rng = self._rng(0)
+        es = EntropySearch(self._posterior(), rng, self.n_representers, self.n_innovations)
+        t1 = time.perf_counter()
+        feasible = {}
+        if max_fall_probability is not None and "real" in names:
+            p_max = float(max_fall_probability)
+            feasible[1.0] = lambda u: self._fall_prob_unit(u) <= p_max
+        deltas = tuple(FIDELITIES[n] for n in names)
+        best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=es.z, n_starts=self.n_starts,
+                        feasible=feasible)
+        t2 = time.perf_counter()
+        raw = {n: best[FIDELITIES[n]][1] for n in names}
+        per_cost = {n: raw[n] / self.costs[n] for n in names}
+        ok = [n for n in names if np.isfinite(per_cost[n])]
+        if not ok:
+            raise NoFeasiblePoint(f"no {'/'.join(names)} point with fall probability <= {max_fall_probability}")
+        chosen = max(ok, key=lambda n: per_cost[n])
+        u = best[FIDELITIES[chosen]][0]
+        s = Suggestion(
+            x=self._from_unit(u), fidelity=chosen, gain=float(raw[chosen]), gain_per_cost=float(per_cost[chosen]),
+            gains=per_cost, raw_gains=raw,
+            candidates={n: self._from_unit(best[FIDELITIES[n]][0]) for n in names},
+            entropy=es.entropy,
+            timings={"representers_ep": t1 - t0, "acquisition": t2 - t1, "total": t2 - t0,
+                     "ep_sweeps": float(es.pmin.sweeps)},
+        )
+        self._pending.append((u.copy(), chosen))
+        filtered = self.termination.update(s.gain)
+        self.history.append({"entropy": es.entropy, "delta_h": s.gain, "gain_per_cost": s.gain_per_cost,
+                             "filtered": filtered, "fidelity": chosen, "x": s.x.copy(), "y": None,
+                             "gains": dict(per_cost), "u": u.copy()})
+        return s
+
+    # ---- recommend and stop -------------------------------------------------------------------
+    def recommend(self) -> tuple[np.ndarray, float, float]:
+        """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data."""
+        post = self.gp.posterior()
+
+        def neg_mean(u: np.ndarray, _: tuple[float, ...]) -> np.ndarray:
+            return -post.mean_var(u, 1.0)[0][:, None]
+
+        data = self.gp.x if len(self.gp) else None
+        best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=data, n_starts=256,
+                        n_local=3, iters=12)
+        u = best[1.0][0]
+        m, v = post.mean_var(u[None, :], 1.0)
+        return self._from_unit(u), float(m[0]), float(np.sqrt(v[0]))
+
+    def should_stop(self) -> bool:
+        """The paper's entropy criterion on the filtered E[ΔH] of the chosen points."""
+        return self.termination.should_stop(len(self.told))

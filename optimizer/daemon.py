@@ -1,0 +1,357 @@
+"""The optimizer daemon: asynchronous MF-ES for one study, driven over the broker.
+
+A thin adapter in the shape of Optuna's samplers: `MultiFidelityEntropySearch` knows nothing of Zenoh,
+and this module knows nothing of Gaussian processes beyond ask/tell. It holds no state that the broker's
+ledger does not hold: every decision's numbers (H, ΔH, ΔH/w per fidelity, the filtered value) travel
+with the trial request as `meta`, so a restarted daemon rebuilds the optimizer from the ledger and goes
+on — finished trials are told again, unfinished ones become pending, nothing is submitted twice.
+
+At every event (a result, a worker joining or leaving, a tick) the daemon
+
+1. tells finished trials (done → tell(x, fidelity, J, fell); failed or abandoned → forget the pending point);
+2. stops when the entropy criterion, the iteration limit or the budget says so;
+3. offers the free robot a trial: one ask over both fidelities, with real candidates restricted to a fall
+   probability ≤ the study's threshold (the sim trials' fall model). The robot walks only if
+   ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear;
+4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
+   ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from simreal.optimizer.api import MultiFidelityEntropySearch, NoFeasiblePoint, Suggestion
+from simreal.studies import Study
+
+log = logging.getLogger("simreal.optimizer.daemon")
+
+PENDING_STATES = ("queued", "running", "interrupted")
+
+
+def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
+    """The MF-ES library configured from a study file."""
+    m, t = study.model, study.termination
+    return MultiFidelityEntropySearch(
+        bounds=study.bounds_list, costs={**study.costs, "real": study.fidelities["real"].cost}, seed=seed,
+        lengthscale_fraction=m.lengthscale_fraction, alpha=m.alpha, sigma_sim=m.sigma_sim,
+        sigma_error=m.sigma_error, mean_sim=m.mean_sim, mean_error=m.mean_error, noise_sim=m.noise_sim,
+        noise_error=m.noise_error, n_representers=m.representers, hyperparameters=m.hyperparameters,
+        termination_threshold=t.threshold, termination_velocity=t.velocity, min_iterations=t.min_iterations,
+        max_iterations=t.max_iterations)
+
+
+@dataclass
+class Snapshot:
+    """What the live display and the result file show; built by the daemon after every event."""
+
+    study: str
+    counts: dict[str, dict[str, int]]
+    workers: list[dict[str, Any]]
+    told: int
+    falls: dict[str, int]
+    last_delta_h: float | None
+    filtered: float | None
+    threshold: float
+    max_iterations: int
+    recommendation: dict[str, Any] | None
+    elapsed_s: float
+    remaining_s: float | None
+    stopped_by: str | None = None
+    robot_waiting: str | None = None  # why the robot is idle, when it is
+
+
+@dataclass
+class _Pending:
+    trial_id: str
+    x: np.ndarray
+    fidelity: str
+
+
+@dataclass
+class OptimizerDaemon:
+    """Run one study to its stopping point. `client` is a `simreal.broker.client.Client`."""
+
+    study: Study
+    client: Any
+    seed: int = 0
+    out_dir: Path | None = None
+    on_progress: Callable[[Snapshot], None] | None = None
+    tick_s: float = 0.5
+    drain_timeout_s: float = 600.0
+    opt: MultiFidelityEntropySearch = field(init=False)
+    _pending: dict[str, _Pending] = field(init=False, default_factory=dict)
+    _told_ids: set[str] = field(init=False, default_factory=set)
+    _submitted: int = field(init=False, default=0)
+    _submitted_by: dict[str, int] = field(init=False, default_factory=lambda: {"sim": 0, "real": 0})
+    _spent: float = field(init=False, default=0.0)
+    _falls: dict[str, int] = field(init=False, default_factory=lambda: {"sim": 0, "real": 0})
+    _told_times: list[float] = field(init=False, default_factory=list)
+    _recommendation: dict[str, Any] | None = field(init=False, default=None)
+    _started: float = field(init=False, default_factory=time.monotonic)
+    _robot_waiting: str | None = field(init=False, default=None)
+
+    def __post_init__(self) -> None:
+        self.opt = make_optimizer(self.study, self.seed)
+
+    # ------------------------------------------------------------------ rebuild from the ledger
+    def rebuild(self) -> None:
+        """Register the study and rebuild the optimizer from every trial the ledger holds for it."""
+        self.client.create_study(self.study.name, self.study.broker_spec())
+        records = self.client.trials(study=self.study.name)
+        for record in sorted(records, key=lambda r: r.created):  # decisions in the order they were made
+            meta = getattr(record, "meta", None) or {}
+            if "delta_h" in meta:
+                self.opt.termination.update(float(meta["delta_h"]))
+            self._count_submission(record.fidelity)
+        for record in sorted(records, key=lambda r: (r.state not in PENDING_STATES, r.finish_seq)):
+            x = self._x(record.params)
+            if record.state in PENDING_STATES:
+                self.opt.add_pending(x, record.fidelity)
+                self._pending[record.trial_id] = _Pending(record.trial_id, x, record.fidelity)
+            elif record.state == "done":
+                self._tell(record, x)
+            else:  # failed or abandoned: no value will come; its budget is not spent
+                self._uncount_submission(record.fidelity)
+                self._told_ids.add(record.trial_id)
+        if records:
+            log.info("rebuilt %s from the ledger: %d told, %d pending", self.study.name, len(self.opt.told),
+                     len(self._pending))
+
+    def _x(self, params: dict[str, float]) -> np.ndarray:
+        return np.array([float(params[name]) for name in self.study.param_names])
+
+    def _count_submission(self, fidelity: str) -> None:
+        self._submitted += 1
+        self._submitted_by[fidelity] += 1
+        self._spent += self.study.fidelities[fidelity].cost
+
+    def _uncount_submission(self, fidelity: str) -> None:
+        self._submitted_by[fidelity] -= 1
+        self._spent -= self.study.fidelities[fidelity].cost
+
+    # ------------------------------------------------------------------ results
+    def _tell(self, record: Any, x: np.ndarray) -> None:
+        if record.trial_id in self._told_ids:
+            return
+        self._told_ids.add(record.trial_id)
+        if record.trial_id in self._pending:
+            del self._pending[record.trial_id]
+            self.opt.forget_pending(x, record.fidelity)
+        self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))
+        self._falls[record.fidelity] += int(bool(record.fell))
+        self._told_times.append(time.monotonic())
+        self._recommendation = None
+
+    def handle_finished(self, record: Any) -> None:
+        """A trial of this study finished (done, failed, interrupted or abandoned)."""
+        if record.study != self.study.name or record.trial_id in self._told_ids:
+            return
+        x = self._x(record.params)
+        if record.state == "done":
+            self._tell(record, x)
+        elif record.state == "interrupted":
+            # A real trial stopped midway: it waits for the operator (retry or abandon) and keeps the
+            # robot's slot; it is never re-run from here.
+            log.warning("trial %s interrupted: waiting for `simreal trials retry|abandon %s`", record.trial_id,
+                        record.trial_id)
+        else:
+            self._told_ids.add(record.trial_id)
+            self._uncount_submission(record.fidelity)
+            if record.trial_id in self._pending:
+                del self._pending[record.trial_id]
+                self.opt.forget_pending(x, record.fidelity)
+            log.warning("trial %s %s: %s", record.trial_id, record.state, "; ".join(record.reasons) or "-")
+
+    # ------------------------------------------------------------------ decisions
+    def _budget_left(self, fidelity: str) -> bool:
+        f = self.study.fidelities[fidelity]
+        if not f.enabled:
+            return False
+        b = self.study.budget
+        limit = b.max_sim_trials if fidelity == "sim" else b.max_real_trials
+        if limit is not None and self._submitted_by[fidelity] >= limit:
+            return False
+        if b.max_cost is not None and self._spent + f.cost > b.max_cost:
+            return False
+        # Never more evaluations in flight than the iteration limit leaves.
+        return len(self.opt.told) + len(self._pending) < self.study.termination.max_iterations
+
+    def stop_reason(self) -> str | None:
+        told = len(self.opt.told)
+        if told >= self.study.termination.max_iterations:
+            return "max_iterations"
+        if self.opt.should_stop():
+            return "entropy"
+        if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:
+            return "budget"
+        return None
+
+    def _submit(self, s: Suggestion, fidelity: str) -> str:
+        params = {name: float(v) for name, v in zip(self.study.param_names, s.x)}
+        meta = {"delta_h": float(s.gain), "gain_per_cost": float(s.gain_per_cost), "entropy": float(s.entropy),
+                "gains": {k: float(v) for k, v in s.gains.items()},
+                "filtered": float(self.opt.termination.filtered[-1]) if self.opt.termination.filtered else None,
+                "told": len(self.opt.told)}
+        repeats = self.study.fidelities[fidelity].repeats
+        trial_seed = (self.seed * 1_000_003 + self._submitted) % 2**31
+        trial_id = self.client.submit(self.study.name, fidelity, params, repeats=repeats, seed=trial_seed,
+                                      meta=meta)
+        self._count_submission(fidelity)
+        self._pending[trial_id] = _Pending(trial_id, np.asarray(s.x, float), fidelity)
+        log.info("submitted %s %s %s (ΔH/w %.4g)", fidelity, trial_id, params, s.gain_per_cost)
+        return trial_id
+
+    def _withdraw(self, s: Suggestion) -> None:
+        """Undo an ask that is not submitted, so that it counts neither as pending nor as a decision."""
+        self.opt.withdraw(s)
+
+    def schedule(self, workers: list[dict[str, Any]]) -> None:
+        """Offer the robot a trial, then fill the free sim slots."""
+        alive = [w for w in workers if w.get("alive")]
+        sim_slots = sum(w["fidelity"] == "sim" for w in alive) + self.study.sim_slots_extra
+        robot_alive = any(w["fidelity"] == "real" for w in alive)
+        pending = [p.fidelity for p in self._pending.values()]
+        free_sim = sim_slots - pending.count("sim") if self._budget_left("sim") else 0
+        self._robot_waiting = None
+        if robot_alive and "real" not in pending and self._budget_left("real"):
+            self._offer_robot(free_sim > 0)
+            pending = [p.fidelity for p in self._pending.values()]
+            free_sim = sim_slots - pending.count("sim") if self._budget_left("sim") else 0
+        elif "real" in pending:
+            self._robot_waiting = None
+        elif not robot_alive and self.study.fidelities["real"].enabled:
+            self._robot_waiting = "no robot worker"
+        for _ in range(max(0, free_sim)):
+            if not self._budget_left("sim"):
+                break
+            self._submit(self.opt.ask(fidelity="sim"), "sim")
+
+    def _offer_robot(self, sim_slot_free: bool) -> None:
+        sim_ok = self._budget_left("sim")
+        try:
+            s = self.opt.ask(fidelity=None if sim_ok else "real",
+                             max_fall_probability=self.study.max_fall_probability)
+        except NoFeasiblePoint:
+            self._robot_waiting = "every real candidate is predicted to fall"
+            return
+        if s.fidelity == "real":
+            self._submit(s, "real")
+        elif sim_slot_free:
+            self._submit(s, "sim")  # the best use of the moment is a simulation, and a slot is free
+            self._robot_waiting = "ΔH_real/w_real below the best sim's"
+        else:
+            self._withdraw(s)
+            self._robot_waiting = "ΔH_real/w_real below the best sim's"
+
+    # ------------------------------------------------------------------ the loop
+    def snapshot(self, stopped_by: str | None = None, workers: list | None = None) -> Snapshot:
+        status = {} if workers is not None else self.client.status()
+        workers = workers if workers is not None else status.get("workers", [])
+        counts: dict[str, dict[str, int]] = {"sim": {}, "real": {}}
+        for record in self.client.trials(study=self.study.name):
+            per = counts.setdefault(record.fidelity, {})
+            per[record.state] = per.get(record.state, 0) + 1
+        term = self.opt.termination
+        return Snapshot(
+            study=self.study.name, counts=counts,
+            workers=[w for w in workers if w.get("alive")], told=len(self.opt.told), falls=dict(self._falls),
+            last_delta_h=term.values[-1] if term.values else None,
+            filtered=term.filtered[-1] if term.filtered else None, threshold=term.threshold,
+            max_iterations=term.max_iterations, recommendation=self.recommendation(),
+            elapsed_s=time.monotonic() - self._started, remaining_s=self._estimate_remaining(),
+            stopped_by=stopped_by, robot_waiting=self._robot_waiting)
+
+    def recommendation(self) -> dict[str, Any] | None:
+        if not self.opt.told:
+            return None
+        if self._recommendation is None:
+            x, mean, std = self.opt.recommend()
+            self._recommendation = {"params": {n: float(v) for n, v in zip(self.study.param_names, x)},
+                                    "predicted_cost": mean, "predicted_std": std}
+        return self._recommendation
+
+    def _estimate_remaining(self) -> float | None:
+        """Seconds left: iterations to the entropy threshold (log-linear trend of the filtered value, capped
+        by the iteration limit) times the recent seconds per result."""
+        term, told = self.opt.termination, len(self.opt.told)
+        if len(self._told_times) < 3:
+            return None
+        recent = self._told_times[-10:]
+        per_result = (recent[-1] - recent[0]) / max(1, len(recent) - 1)
+        left = term.max_iterations - told
+        f = [v for v in term.filtered[-15:] if v > 0]
+        if len(f) >= 5 and term.threshold > 0:
+            slope = np.polyfit(np.arange(len(f)), np.log(f), 1)[0]
+            if slope < 0:
+                left = min(left, max(0, int(math.ceil((math.log(term.threshold) - math.log(f[-1])) / slope))))
+        left = max(left, term.min_iterations - told, 0)
+        return left * per_result
+
+    def run(self, stop_requested: Callable[[], bool] = lambda: False) -> dict[str, Any]:
+        """Rebuild, then decide at every event until the stopping point; drain, recommend, write."""
+        self.rebuild()
+        cursor = 0
+        reason = None
+        while reason is None:
+            if stop_requested():
+                reason = "stopped by the operator"
+                break
+            status = self.client.status()
+            for record in self._finished_since(cursor):
+                cursor = max(cursor, record.finish_seq)
+                self.handle_finished(record)
+            reason = self.stop_reason()
+            if reason is None:
+                self.schedule(status.get("workers", []))
+            if self.on_progress:
+                self.on_progress(self.snapshot(workers=status.get("workers", [])))
+            if reason is None:
+                for record in self._finished_since(cursor, wait=self.tick_s):
+                    cursor = max(cursor, record.finish_seq)
+                    self.handle_finished(record)
+        return self.finish(reason, cursor)
+
+    def _finished_since(self, cursor: int, wait: float = 0.0) -> list[Any]:
+        return self.client.finished(self.study.name, after=cursor, wait=wait)
+
+    def finish(self, reason: str, cursor: int) -> dict[str, Any]:
+        """Abandon what has not started, wait for what runs, tell it, recommend and write the result."""
+        for trial_id, p in list(self._pending.items()):
+            record = self.client.get(trial_id)
+            if record.state == "queued":
+                self.client.abandon(trial_id, reason=f"study stopped ({reason})")
+        deadline = time.monotonic() + self.drain_timeout_s
+        while self._pending and time.monotonic() < deadline and reason != "stopped by the operator":
+            running = [p for p in self._pending.values() if self.client.get(p.trial_id).state == "running"]
+            if not running:
+                break
+            for record in self._finished_since(cursor, wait=self.tick_s):
+                cursor = max(cursor, record.finish_seq)
+                self.handle_finished(record)
+        for record in self._finished_since(cursor):
+            cursor = max(cursor, record.finish_seq)
+            self.handle_finished(record)
+        snap = self.snapshot(stopped_by=reason)
+        result = self.result(snap)
+        if self.out_dir is not None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            (self.out_dir / "result.json").write_text(json.dumps(result, indent=2) + "\n")
+        if self.on_progress:
+            self.on_progress(snap)
+        return result
+
+    def result(self, snap: Snapshot) -> dict[str, Any]:
+        return {
+            "study": self.study.name, "stopped_by": snap.stopped_by, "iterations": snap.told,
+            "trials": snap.counts, "falls": snap.falls, "recommendation": snap.recommendation,
+            "filtered_delta_h": snap.filtered, "threshold": snap.threshold, "elapsed_s": round(snap.elapsed_s, 3),
+            "seed": self.seed,
+        }

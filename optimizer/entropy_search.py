@@ -1,0 +1,101 @@
+"""Entropy of p_min on the real cost and its expected change ΔH by the innovation lookahead.
+
+Loss (Hennig & Schuler 2012), entropy relative to the base measure u on representers z_i:
+    H = −Σ_i p_i (log p_i + log u(z_i)).
+Lookahead for a candidate a = (x, δ) with its own fidelity's noise σ²_n(δ) (Marco et al. 2017):
+    L(a) = Σ_post(Z, a) / sqrt(σ²_post(a) + σ²_n(δ)),  Δμ_Z = L ω,  ΔΣ_Z = −L Lᵀ,  ω ~ N(0, 1),
+    log p'_k(ω) = log p_k + ∂log p_k/∂Σ : ΔΣ + ½ ∂²log p_k/∂μ² : L Lᵀ + (∂log p_k/∂μ · L) ω,
+renormalized per ω, and ΔH(a) = H − mean_ω H'(a). Since Z_k(M, S) = ∫ N(u; M, S) 1[u > 0] du obeys the
+heat equation ∂Z/∂S = ½ ∂²Z/∂M², ∂log Z/∂S = ½ (∂²log Z/∂M² + g gᵀ) (EP's fixed point keeps this), and
+the two deterministic terms collapse to −½ s_k², s_k = ∂log p_k/∂μ · L:
+    log p'_k(ω) = log p_k + s_k ω − ½ s_k²,
+so one matrix product G L (G the (N, N) EP gradient) per batch of candidates gives every prediction.
+The ω (T of them, stratified normal quantiles) are fixed per iteration: common random numbers make ΔH a
+smooth, comparable function of x and δ.
+
+A sim candidate (δ = 0) covaries with the real representers only through k_sim, so ΔH(x, sim) → 0 once
+the sim part is known there.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.special import ndtri
+
+from .epmgp import PMin, joint_min
+from .gp import Posterior
+from .representers import log_expected_improvement, sample_representers
+
+_CHUNK = 256
+
+
+class EntropySearch:
+    """p_min on representers for one posterior, and ΔH for batches of candidates of either fidelity."""
+
+    def __init__(self, posterior: Posterior, rng: np.random.Generator, n_representers: int = 50,
+                 n_innovations: int = 100, incumbent: float | None = None):
+        self.post = posterior
+        dim = posterior.x_all.shape[1]
+        if incumbent is None:
+            incumbent = self.incumbent(posterior)
+        self.eta = incumbent
+
+        def log_u(x: np.ndarray) -> np.ndarray:
+            m, v = posterior.mean_var(x, 1.0)
+            return log_expected_improvement(m, v, incumbent)
+
+        self.z, self.log_u = sample_representers(log_u, dim, n_representers, rng)
+        self.mu_z, self.sigma_z, self.v_z = posterior.joint(self.z, 1.0)
+        self.sigma_z += 1e-10 * np.trace(self.sigma_z) / len(self.z) * np.eye(len(self.z))
+        self.pmin: PMin = joint_min(self.mu_z, self.sigma_z)
+        self.p = np.exp(self.pmin.logp)
+        self.entropy = float(-(self.p * (self.pmin.logp + self.log_u)).sum())
+        t = np.arange(n_innovations)
+        self.omega = ndtri((t + 0.5) / n_innovations)
+
+    @staticmethod
+    def incumbent(posterior: Posterior) -> float:
+        """η = min over told x of the posterior mean of J_real (the prior mean with no data)."""
+        n = posterior.n_obs
+        if n == 0:
+            return float(posterior.kernel.mean(1.0))
+        m, _ = posterior.mean_var(posterior.x_all[:n], 1.0)
+        return float(m.min())
+
+    def delta_h(self, x: np.ndarray, fidelities: tuple[float, ...] = (0.0, 1.0)) -> np.ndarray:
+        """ΔH at candidates x (C, d) for each δ in `fidelities`: shape (C, len(fidelities))."""
+        x = np.atleast_2d(np.asarray(x, float))
+        out = np.empty((len(x), len(fidelities)))
+        for start in range(0, len(x), _CHUNK):
+            xc = x[start:start + _CHUNK]
+            ks, ke = self.post.parts(xc)  # shared by both fidelities
+            ks_z, ke_z = self.post.kernel.parts(self.z, xc)
+            for j, d in enumerate(fidelities):
+                out[start:start + len(xc), j] = self._delta_h_from_parts(xc, ks, ke, ks_z + d * ke_z, d)
+        return out
+
+    def _delta_h_from_parts(self, x: np.ndarray, ks: np.ndarray, ke: np.ndarray, k_za: np.ndarray,
+                            d: float) -> np.ndarray:
+        kx = self.post.cross_from_parts(ks, ke, d)  # (n_all, C)
+        v = self.post.solve_v(kx)
+        var = self.post.kernel.diag(x, np.full(len(x), d)) - (v * v).sum(0)
+        cov_za = k_za - self.v_z.T @ v  # Σ_post(Z, a): (N, C)
+        lvec = cov_za / np.sqrt(np.maximum(var, 0.0) + self.post.kernel.noise_var(d) + 1e-300)
+        s = (self.pmin.dlogp_dmu @ lvec).T  # (C, N)
+        return self.entropy - self._expected_entropy(s)
+
+    def _expected_entropy(self, s: np.ndarray) -> np.ndarray:
+        """mean_ω H' for the per-candidate slopes s (C, N): log p' = log p + s ω − ½ s²."""
+        base = self.pmin.logp[None, :] - 0.5 * s * s  # (C, N)
+        lp = base[:, None, :] + s[:, None, :] * self.omega[None, :, None]  # (C, T, N)
+        lp -= lp.max(axis=2, keepdims=True)
+        e = np.exp(lp)
+        tot = e.sum(axis=2, keepdims=True)
+        lp -= np.log(tot)
+        e /= tot
+        h = -(e * (lp + self.log_u[None, None, :])).sum(axis=2)  # (C, T)
+        return h.mean(axis=1)
+
+    def entropy_after(self, mu_z: np.ndarray, sigma_z: np.ndarray) -> float:
+        """H of p_min for another posterior over the same representers (brute-force checks)."""
+        pm = joint_min(mu_z, sigma_z)
+        return float(-(np.exp(pm.logp) * (pm.logp + self.log_u)).sum())

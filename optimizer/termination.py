@@ -1,0 +1,42 @@
+"""Entropy-based stopping (Rodriguez et al. 2018, "Termination Criteria").
+
+The filtered relative entropy at iteration t with velocity factor 0 < v < 1,
+    F_t = (1 − v) E[ΔH(x_{t−1})] + v E[ΔH(x_t)],
+(E[ΔH(x_0)] := E[ΔH(x_1)]) stops the search once F_t < threshold, but only after `min_iterations`
+(a poor prior mean can make ΔH small right at the start); `max_iterations` is the backstop when the
+threshold is never reached.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class EntropyTermination:
+    threshold: float = 1e-3
+    velocity: float = 0.9
+    min_iterations: int = 20
+    max_iterations: int = 300
+    values: list[float] = field(default_factory=list)  # E[ΔH(x_t)] of the chosen points
+    filtered: list[float] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.velocity < 1.0:
+            raise ValueError("termination velocity v must be in (0, 1)")
+        if self.min_iterations < 0 or self.max_iterations < self.min_iterations:
+            raise ValueError("need 0 <= min_iterations <= max_iterations")
+
+    def update(self, delta_h: float) -> float:
+        """Record E[ΔH(x_t)] of the chosen point; returns F_t."""
+        prev = self.values[-1] if self.values else delta_h
+        self.values.append(float(delta_h))
+        f = (1.0 - self.velocity) * prev + self.velocity * float(delta_h)
+        self.filtered.append(f)
+        return f
+
+    def should_stop(self, iterations: int) -> bool:
+        if iterations >= self.max_iterations:
+            return True
+        if iterations < self.min_iterations or not self.filtered:
+            return False
+        return self.filtered[-1] < self.threshold
