@@ -19,12 +19,15 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
 """
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
+
+from simreal.studies import toml_writer
 
 
 class StudyError(ValueError):
@@ -200,12 +203,42 @@ def _parse_dataclass(cls, table: dict, section: str, checks: dict[str, dict]):
     return cls(**values)
 
 
-def parse_study(text: str, source_name: str = "<study>") -> Study:
-    """Parse and validate a study's TOML text."""
+def apply_overrides(data: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """Set dotted keys (e.g. {"termination.max_iterations": 12}) in a copy of the parsed TOML."""
+    out = copy.deepcopy(data)
+    for dotted, value in overrides.items():
+        *path, leaf = dotted.split(".") if not dotted.startswith("parameters.") else ["parameters",
+                                                                                      dotted[len("parameters."):]]
+        node = out
+        for part in path:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise StudyError(f"cannot set {dotted}: {part} is not a table")
+        node[leaf] = value
+    return out
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'KEY=VALUE' with VALUE in TOML syntax (a bare word is taken as a string)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise StudyError(f"override {text!r} must look like KEY=VALUE, e.g. termination.max_iterations=12")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return key.strip(), value
+
+
+def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, Any] | None = None) -> Study:
+    """Parse and validate a study's TOML text (with optional dotted-key overrides)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise StudyError(f"{source_name}: not valid TOML: {err}") from None
+    if overrides:
+        data = apply_overrides(data, overrides)
+        text = toml_writer.dumps(data)
     _check_keys(data, _TOP_KEYS, "")
     name = data.get("name")
     if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum():
@@ -247,16 +280,16 @@ def shipped_studies() -> list[str]:
     return sorted(p.name[:-5] for p in resources.files("simreal.studies").iterdir() if p.name.endswith(".toml"))
 
 
-def load_study(name_or_path: str | Path) -> Study:
+def load_study(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> Study:
     """Load a study by path (anything with a / or ending in .toml) or by the name of a shipped study."""
     text_name = str(name_or_path)
     path = Path(text_name)
     if text_name.endswith(".toml") or "/" in text_name or path.exists():
         if not path.is_file():
             raise StudyError(f"no study file at {path}")
-        return parse_study(path.read_text(), str(path))
+        return parse_study(path.read_text(), str(path), overrides)
     resource = resources.files("simreal.studies") / f"{text_name}.toml"
     if not resource.is_file():
         raise StudyError(f"unknown study {text_name!r}: shipped studies are {', '.join(shipped_studies())};"
                          " or give a path to a .toml file")
-    return parse_study(resource.read_text(), f"{text_name}.toml")
+    return parse_study(resource.read_text(), f"{text_name}.toml", overrides)

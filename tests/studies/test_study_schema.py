@@ -1,7 +1,7 @@
 """Study files: shipped ones load; bad ones get an error that names the key."""
 import pytest
 
-from simreal.studies import StudyError, load_study, parse_study, shipped_studies
+from simreal.studies import StudyError, load_study, parse_override, parse_study, shipped_studies
 
 BASE = """
 name = "t"
@@ -68,3 +68,21 @@ def test_unknown_study_name_lists_the_shipped_ones():
 def test_invalid_toml_is_reported():
     with pytest.raises(StudyError, match="not valid TOML"):
         parse_study("name = \n")
+
+
+def test_overrides_replace_keys_and_are_validated():
+    study = load_study("forrester", {"termination.max_iterations": 12, "fidelities.sim.cost": 2.0})
+    assert study.termination.max_iterations == 12
+    assert study.fidelities["sim"].cost == 2.0
+    # the study as run is written back as TOML and reads the same
+    assert parse_study(study.source) == study
+    with pytest.raises(StudyError, match="fidelities.sim.cost"):
+        load_study("forrester", {"fidelities.sim.cost": -1})
+
+
+def test_override_syntax():
+    assert parse_override("termination.max_iterations=12") == ("termination.max_iterations", 12)
+    assert parse_override("task.function=branin") == ("task.function", "branin")
+    assert parse_override("parameters.x1=[0.0, 0.5]") == ("parameters.x1", [0.0, 0.5])
+    with pytest.raises(StudyError, match="KEY=VALUE"):
+        parse_override("nonsense")
