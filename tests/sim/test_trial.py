@@ -1,0 +1,53 @@
+"""A sim trial: reproducible for a seed (whatever J), different across seeds, validated parameters."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from simreal.workers.gait.scenarios import get_scenario
+from simreal.workers.sim.trial import SimTrialRunner, repeat_seeds, run_sim_trial
+
+pytestmark = pytest.mark.slow
+
+SHORT = get_scenario("ankle2d").with_sequence(on_spot_s=1.0, forward_s=1.5)
+PARAMS = {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.02}
+KEYS = {"cost", "costs", "fell", "stability", "penalty", "distance_m", "sim_seconds", "wall_seconds"}
+
+
+def test_repeat_seeds_are_distinct_and_stable():
+    seeds = repeat_seeds(7, 5)
+    assert len(set(seeds)) == 5 and seeds == repeat_seeds(7, 5)
+    assert repeat_seeds(7, 3) == seeds[:3]  # adding repeats keeps the first ones
+    assert set(seeds).isdisjoint(repeat_seeds(8, 5))
+    with pytest.raises(ValueError):
+        repeat_seeds(7, 0)
+
+
+def test_same_seed_same_cost_different_seed_different_cost_any_jobs():
+    with SimTrialRunner(jobs=2) as pool:
+        a = pool.run(SHORT, PARAMS, repeats=2, seed=11)
+        b = pool.run(SHORT, PARAMS, repeats=2, seed=11)  # the pool is reused across trials
+        c = pool.run(SHORT, PARAMS, repeats=2, seed=12)
+    serial = run_sim_trial(SHORT, PARAMS, repeats=2, seed=11, jobs=1)
+    assert KEYS <= set(a)
+    assert a["costs"] == b["costs"] == serial["costs"]  # bit-identical, J = 2 or 1
+    assert a["cost"] == pytest.approx(sum(a["costs"]) / 2)
+    assert a["costs"][0] != a["costs"][1]  # repeats differ (sensor noise, start state, pushes)
+    assert c["costs"] != a["costs"]
+    assert a["penalty"] == pytest.approx(SHORT.penalty_of(PARAMS))
+    assert a["cost"] == pytest.approx(a["stability"] + a["penalty"])
+    assert a["sim_seconds"] == pytest.approx(2 * 2.5) and not a["fell"]
+    assert math.isfinite(a["distance_m"]) and a["wall_seconds"] > 0
+    assert set(a["components"]) >= {"stability", "penalty", "falls"}
+
+
+def test_bad_parameters_fail_clearly_before_any_simulation():
+    with pytest.raises(ValueError, match="no parameter 'ankle_tilt.q'.*ankle_tilt.p, ankle_tilt.d"):
+        run_sim_trial("ankle2d", {"ankle_tilt.p": 0.1, "ankle_tilt.q": 0.0})
+    with pytest.raises(ValueError, match="needs a value for ankle_tilt.d"):
+        run_sim_trial("ankle2d", {"ankle_tilt.p": 0.1})
+    with pytest.raises(ValueError, match="not finite"):
+        run_sim_trial("ankle2d", {"ankle_tilt.p": float("nan"), "ankle_tilt.d": 0.0})
+    with pytest.raises(ValueError, match="unknown scenario"):
+        run_sim_trial("ankle9d", PARAMS)

@@ -1,0 +1,50 @@
+"""`simreal worker sim`: serve simulation trials from the broker with PyBullet.
+
+    simreal worker sim [--connect ENDPOINT] [--jobs J] [--zenoh-config FILE] [--name NAME]
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import sys
+
+from simreal.broker.common_cli import stop_on_signals
+from simreal.broker.worker_loop import WorkerRefused, serve
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
+                        help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
+    parser.add_argument("--jobs", type=int, default=1,
+                        help=f"processes for a trial's repeats (this machine has {os.cpu_count()} cores)")
+    parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, user/password)")
+    parser.add_argument("--name", help="worker name (default sim-<host>-<pid>)")
+    parser.add_argument("--scenario", help="scenario for assignments whose task names none")
+    parser.add_argument("--max-trials", type=int, help="exit after this many trials")
+    parser.add_argument("--log-level", default="WARNING")
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.jobs < 1:
+        print("error: --jobs must be ≥ 1", file=sys.stderr)
+        return 2
+    from simreal.workers.gait.scenarios import SCENARIOS
+    from simreal.workers.sim.trial import SimTrialRunner
+    from simreal.workers.sim.worker import make_evaluate
+
+    if args.scenario is not None and args.scenario not in SCENARIOS:
+        print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(SCENARIOS)}", file=sys.stderr)
+        return 2
+    stop = stop_on_signals()
+    with SimTrialRunner(args.jobs) as runner:
+        try:
+            serve("sim", make_evaluate(runner, args.scenario), connect=args.connect,
+                  zenoh_config=args.zenoh_config, worker_name=args.name, stop=stop,
+                  max_trials=args.max_trials)
+        except WorkerRefused as exc:
+            print(f"error: refused by the broker: {exc}", file=sys.stderr)
+            return 3
+    return 0
