@@ -1,0 +1,89 @@
+"""The live progress display of `simreal run`: one screen redrawn in place on a terminal, one line per
+update elsewhere (a log file, CI)."""
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+from simreal.optimizer.daemon import Snapshot
+
+STATES = ("queued", "running", "done", "failed", "interrupted", "abandoned")
+
+
+def _duration(seconds: float | None) -> str:
+    if seconds is None:
+        return "?"
+    seconds = int(round(seconds))
+    h, rest = divmod(seconds, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+def _num(value: float | None, fmt: str = ".4g") -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def render(snap: Snapshot) -> str:
+    """The whole screen as text."""
+    lines = [f"simreal run: {snap.study}   elapsed {_duration(snap.elapsed_s)}   "
+             f"remaining ≈ {_duration(snap.remaining_s)}" + (f"   STOPPED: {snap.stopped_by}" if snap.stopped_by else "")]
+    lines.append("trials      " + "".join(f"{s:>12}" for s in STATES) + f"{'falls':>8}")
+    for fidelity in ("sim", "real"):
+        per = snap.counts.get(fidelity, {})
+        lines.append(f"  {fidelity:<10}" + "".join(f"{per.get(s, 0):>12}" for s in STATES)
+                     + f"{snap.falls.get(fidelity, 0):>8}")
+    lines.append(f"iterations  {snap.told} of ≤ {snap.max_iterations}   ΔH {_num(snap.last_delta_h)}   "
+                 f"filtered {_num(snap.filtered)} (stop below {_num(snap.threshold)})")
+    if snap.recommendation:
+        rec = snap.recommendation
+        params = ", ".join(f"{k}={v:.4g}" for k, v in rec["params"].items())
+        lines.append(f"best        {params}   predicted J_real {rec['predicted_cost']:.4g} ± {rec['predicted_std']:.2g}")
+    else:
+        lines.append("best        - (no result yet)")
+    lines.append(f"workers     {len(snap.workers)} alive")
+    for w in snap.workers:
+        doing = f"trial {w['current']}" if w.get("current") else "idle"
+        if w.get("current") and w.get("progress") is not None:
+            doing += f" {100 * w['progress']:.0f}%"
+        lines.append(f"  {w['fidelity']:<5} {w['name']:<28} {doing}")
+    if snap.robot_waiting:
+        lines.append(f"robot       waiting: {snap.robot_waiting}")
+    return "\n".join(lines)
+
+
+def one_line(snap: Snapshot) -> str:
+    sim, real = snap.counts.get("sim", {}), snap.counts.get("real", {})
+    rec = snap.recommendation
+    best = "" if not rec else " best " + ",".join(f"{v:.3g}" for v in rec["params"].values()) + \
+        f" J≈{rec['predicted_cost']:.4g}"
+    return (f"[{_duration(snap.elapsed_s)}] it {snap.told} sim {sim.get('done', 0)}+{sim.get('running', 0)} "
+            f"real {real.get('done', 0)}+{real.get('running', 0)} falls {snap.falls.get('sim', 0)}/"
+            f"{snap.falls.get('real', 0)} ΔH~{_num(snap.filtered, '.3g')}{best}"
+            + (f" stopped: {snap.stopped_by}" if snap.stopped_by else ""))
+
+
+class Display:
+    """Redraws at most every `interval` seconds (always for the final snapshot)."""
+
+    def __init__(self, stream: TextIO = sys.stdout, interval: float = 1.0) -> None:
+        self.stream = stream
+        self.interval = interval
+        self.tty = stream.isatty()
+        self._last = 0.0
+        self._last_line = ""
+
+    def __call__(self, snap: Snapshot) -> None:
+        now = time.monotonic()
+        if snap.stopped_by is None and now - self._last < self.interval:
+            return
+        self._last = now
+        if self.tty:
+            self.stream.write("\x1b[H\x1b[J" + render(snap) + "\n")
+        else:
+            line = one_line(snap)
+            if line == self._last_line:
+                return
+            self._last_line = line
+            self.stream.write(line + "\n")
+        self.stream.flush()

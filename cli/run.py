@@ -1,0 +1,210 @@
+"""`simreal run [STUDY]`: the embedded default — a whole study on this machine, on loopback.
+
+It starts the broker, K sim workers, the fake robot and the robot worker (function workers for a
+function study), runs the optimizer daemon in this process with a live display, and stops everything it
+started, also on Ctrl-C. Everything lands in DIR: the ledger, the study as run, the logs, result.json
+(and the report, where `simreal report` is installed). Running again on the same DIR resumes the study:
+the daemon rebuilds from the ledger and repeats no finished trial.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from simreal.broker.common_cli import stop_on_signals
+from simreal.studies import Study, StudyError, load_study, parse_override, parse_study
+
+log = logging.getLogger("simreal.run")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("study", nargs="?", default=None,
+                        help="a shipped study (ankle2d, arm_ankle4d, forrester) or a .toml path; default ankle2d, "
+                             "or the study already in --out when resuming")
+    parser.add_argument("--sim-workers", "-k", type=int, default=2, metavar="K", help="simulation workers (2)")
+    parser.add_argument("--jobs", type=int, default=1, help="processes per sim worker for its repeats (1)")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="run folder (default runs/STUDY); an existing one is resumed")
+    parser.add_argument("--port", type=int, default=7447, help="loopback port of the broker (7447)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a study key, e.g. --set termination.max_iterations=12 (repeatable)")
+    parser.add_argument("--function-delay", type=float, nargs=2, default=(0.2, 1.0), metavar=("SIM", "REAL"),
+                        help="seconds per trial of the function workers of a function study (0.2 1.0)")
+    parser.add_argument("--no-display", action="store_true", help="one line per update instead of a screen")
+    parser.add_argument("--no-report", action="store_true", help="do not write the report at the end")
+
+
+def _resolve_study(args: argparse.Namespace, out: Path) -> Study:
+    overrides = dict(parse_override(item) for item in args.set)
+    saved = out / "study.toml"
+    if saved.exists():
+        ran = parse_study(saved.read_text(), str(saved))
+        if args.study is None and not overrides:
+            return ran
+        wanted = load_study(args.study or ran.name, overrides)
+        if wanted != ran:
+            raise StudyError(f"{out} holds a run of a different study ({saved}); resume it without STUDY and "
+                             f"--set, or choose another --out")
+        return ran
+    return load_study(args.study or "ankle2d", overrides)
+
+
+class Processes:
+    """The children of this run, stopped in reverse order of their roles, each by its own pid."""
+
+    def __init__(self, logs: Path) -> None:
+        self.logs = logs
+        self.groups: list[tuple[str, list[subprocess.Popen]]] = []
+
+    def start(self, role: str, name: str, argv: list[str]) -> subprocess.Popen:
+        from simreal.broker.processes import spawn
+
+        proc = spawn(argv, str(self.logs / f"{name}.log"))
+        for group_role, procs in self.groups:
+            if group_role == role:
+                procs.append(proc)
+                break
+        else:
+            self.groups.append((role, [proc]))
+        log.info("started %s (pid %d): simreal %s", name, proc.pid, " ".join(argv))
+        return proc
+
+    def dead(self) -> list[str]:
+        return [f"{role} pid {p.pid} exited with {p.returncode}" for role, procs in self.groups for p in procs
+                if p.poll() is not None]
+
+    def stop_all(self) -> None:
+        from simreal.broker.processes import stop
+
+        for role, procs in reversed(self.groups):
+            stop(procs, timeout=15.0 if role == "robot" else 5.0)
+
+
+def _wait_for(path: Path, proc: subprocess.Popen, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if proc.poll() is not None:
+            raise RuntimeError(f"the fake robot exited with {proc.returncode} before opening {path}")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the fake robot did not open {path} within {timeout} s")
+        time.sleep(0.05)
+
+
+def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Processes, connect: str) -> None:
+    """Broker first, then the workers that the study needs."""
+    from simreal.broker.client import Client
+    from simreal.broker.processes import wait_workers
+
+    procs.start("broker", "broker", ["broker", "--listen", connect, "--ledger", str(out / "ledger.sqlite")])
+    task = study.task
+    sim_on, real_on = study.fidelities["sim"].enabled, study.fidelities["real"].enabled
+    if task["kind"] == "function":
+        sim_delay, real_delay = args.function_delay
+        for i in range(args.sim_workers if sim_on else 0):
+            procs.start("sim", f"sim-{i + 1}", ["worker", "function", "--function", task["function"], "--fidelity",
+                                                 "sim", "--delay", str(sim_delay), "--connect", connect,
+                                                 "--name", f"sim-{i + 1}"])
+        if real_on:
+            procs.start("robot", "real-1", ["worker", "function", "--function", task["function"], "--fidelity",
+                                             "real", "--delay", str(real_delay), "--connect", connect,
+                                             "--name", "real-1"])
+    else:
+        for i in range(args.sim_workers if sim_on else 0):
+            procs.start("sim", f"sim-{i + 1}", ["worker", "sim", "--connect", connect, "--jobs", str(args.jobs),
+                                                 "--name", f"sim-{i + 1}"])
+        if real_on:
+            link = out / "robot.pty"
+            fake = procs.start("fake-robot", "fake-robot", ["fake-robot", "--link", str(link), "--seed",
+                                                             str(args.seed)])
+            _wait_for(link, fake, timeout=60.0)
+            procs.start("robot", "robot", ["worker", "robot", "--port", str(link), "--connect", connect,
+                                           "--no-confirm", "--name", "robot"])
+    expected = (args.sim_workers if sim_on else 0) + int(real_on)
+    with Client(connect, timeout=30.0) as client:
+        wait_workers(client, expected, timeout=90.0)
+
+
+def run(args: argparse.Namespace) -> int:
+    from simreal.broker.client import Client
+    from simreal.cli.progress import Display
+    from simreal.optimizer.daemon import OptimizerDaemon
+
+    if args.sim_workers < 0:
+        print("error: --sim-workers must be ≥ 0", file=sys.stderr)
+        return 2
+    try:
+        name = args.study or "ankle2d"
+        out = args.out or Path("runs") / Path(name).stem
+        study = _resolve_study(args, out)
+    except StudyError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    logs = out / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    resuming = (out / "ledger.sqlite").exists()
+    (out / "study.toml").write_text(study.source)
+    logging.basicConfig(level=logging.INFO, filename=str(out / "run.log"),
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    connect = f"tcp/127.0.0.1:{args.port}"
+    print(f"simreal run: {study.name} in {out} ({'resuming' if resuming else 'new'}); broker at {connect}; "
+          f"logs in {logs}", flush=True)
+    stop = stop_on_signals()
+    procs = Processes(logs)
+    display = Display(interval=1.0) if not args.no_display else Display(stream=_NonTTY(sys.stdout))
+    code = 0
+    try:
+        start_roles(study, args, out, procs, connect)
+
+        def stop_requested() -> bool:
+            dead = procs.dead()
+            if dead:
+                raise RuntimeError("a process of this run died: " + "; ".join(dead) + f" (see {logs})")
+            return stop.is_set()
+
+        with Client(connect, timeout=30.0) as client:
+            daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=out, on_progress=display)
+            result = daemon.run(stop_requested=stop_requested)
+        print(json.dumps(result, indent=2))
+        if result["stopped_by"] == "stopped by the operator":
+            print(f"stopped; resume with: simreal run --out {out}")
+            code = 130
+    except (RuntimeError, TimeoutError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        code = 1
+    finally:
+        procs.stop_all()
+    if code == 0 and not args.no_report:
+        _report(out)
+    return code
+
+
+def _report(out: Path) -> None:
+    try:
+        from simreal.cli.report import write_report
+    except ImportError:
+        return
+    path = write_report(out)
+    print(f"report: {path}")
+
+
+class _NonTTY:
+    """A stream wrapper that reports it is no terminal, for --no-display."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+
+    def isatty(self) -> bool:
+        return False
+
+    def write(self, text: str) -> int:
+        return self._stream.write(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
