@@ -1,0 +1,62 @@
+"""The operator commands against a real broker: status, trials list/show/export/submit."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+
+import pytest
+
+from broker_cluster import STUDY
+from simreal.broker.processes import wait_workers
+from simreal.broker.trials_cli import parse_params
+
+pytestmark = pytest.mark.slow
+
+
+def test_status_list_show_export_and_submit(cluster):
+    cluster.start_broker()
+    cluster.worker("--name", "fw-1")
+    ep = ["--connect", cluster.endpoint]
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        wait_workers(c, 1)
+        tids = [c.submit("s", "sim", {"x1": x}, repeats=2, seed=7) for x in (0.25, 0.75)]
+        for tid in tids:
+            c.wait(tid, timeout=10)
+
+    out = cluster.cli("trials", "submit", "--study", "s", "--fidelity", "sim", "--params", "x1=0.5", "--wait",
+                      "--json", *ep)
+    assert out.returncode == 0, out.stderr
+    record = json.loads(out.stdout)
+    assert record["state"] == "done" and record["params"] == {"x1": 0.5}
+
+    status = json.loads(cluster.cli("status", "--json", *ep).stdout)
+    assert status["counts"] == {"s": {"done": 3}}
+    assert [(w["name"], w["fidelity"], w["alive"]) for w in status["workers"]] == [("fw-1", "sim", True)]
+    text = cluster.cli("status", *ep).stdout
+    assert "fw-1" in text and "done" in text
+
+    listing = cluster.cli("trials", "list", "--study", "s", *ep).stdout
+    assert all(t in listing for t in tids)
+    shown = cluster.cli("trials", "show", tids[0], *ep).stdout
+    assert "attempts:" in shown and "fw-1" in shown
+
+    rows = list(csv.DictReader(io.StringIO(cluster.cli("trials", "export", "--format", "csv", *ep).stdout)))
+    assert len(rows) == 3 and {r["state"] for r in rows} == {"done"}
+    assert float(rows[0]["x1"]) == 0.25 and rows[0]["repeats"] == "2" and rows[0]["seed"] == "7"
+    assert json.loads(rows[0]["costs"]) == [pytest.approx(float(rows[0]["cost"]))] * 2
+    exported = json.loads(cluster.cli("trials", "export", "--format", "json", *ep).stdout)
+    assert [r["trial_id"] for r in exported[:2]] == tids
+
+    bad = cluster.cli("trials", "submit", "--study", "s", "--fidelity", "sim", "--params", "x1=2", *ep)
+    assert bad.returncode == 1 and "outside the study's bounds" in bad.stderr
+    bad = cluster.cli("trials", "show", "nope", *ep)
+    assert bad.returncode == 1 and "unknown trial 'nope'" in bad.stderr
+
+
+def test_params_parse_or_explain():
+    assert parse_params("kp=1.5, kd=-2") == {"kp": 1.5, "kd": -2.0}
+    for text in ("kp", "kp=abc", ",", "=1"):
+        with pytest.raises(Exception, match="expected k=v|not a number|no parameters"):
+            parse_params(text)
