@@ -111,9 +111,10 @@ class EmulatedRobot:
         if address <= power < address + len(data) and data[power - address] == 1:
             self._reset_requested = True
 
-    def _apply_reset(self) -> None:
+    def _apply_reset(self, state: BodyState | None = None) -> None:
+        """Power-on: the world at its start pose (`state`, or a synchronous backend reset)."""
         with self.bus.lock:
-            self.state = self.backend.reset()
+            self.state = self.backend.reset() if state is None else state
             self._gyro_bias = self.rng.normal(0, self.noise.gyro_bias_sigma, 3)
             self._pending.clear()
             ticks = self.calibration.to_ticks(self.state.joint_positions)
@@ -125,7 +126,6 @@ class EmulatedRobot:
             self.bus.cm730.table[self.bus.cm730.map.dxl_power] = 1
             self._write_imu(self.state)
             self.held = True
-            self._reset_requested = False
             self.resets += 1
 
     def command(self) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -138,27 +138,41 @@ class EmulatedRobot:
         stiffness = np.where(torque & powered, gains / reg.MX_DEFAULT_P_GAIN, 0.0)
         return self.calibration.to_radians(goals), stiffness, bool(torque.any() and powered)
 
-    def tick(self) -> None:
-        """Advance the emulated world by one control period."""
+    def next_request(self) -> tuple | None:
+        """What the backend must do this tick: ("reset",), ("step", targets, stiffness), or None
+        (the robot is held). Split from `complete` so that a server can run the physics elsewhere."""
         if self._reset_requested:
-            self._apply_reset()
+            self._reset_requested = False
+            return ("reset",)
         with self.bus.lock:
             targets, stiffness, any_torque = self.command()
         if self.held and not any_torque:
-            return  # the operator holds the robot until its servos take over
+            return None  # the operator holds the robot until its servos take over
         self.held = False
         self._pending.append((targets, stiffness))
         if len(self._pending) > self.latency_cycles:
             targets, stiffness = self._pending.pop(0)
         else:
             targets, stiffness = self._pending[0]
-        state = self.backend.step(targets, stiffness)
+        return ("step", targets, stiffness)
+
+    def complete(self, request: tuple, state: BodyState) -> None:
+        """Take the backend's answer to `request` into the control tables."""
+        if request[0] == "reset":
+            self._apply_reset(state)
+            return
         self.state = state
         with self.bus.lock:
             for sid, tick in zip(SERVO_IDS, self.calibration.to_ticks(state.joint_positions)):
                 self.bus.servo(sid).set_present(int(tick))
             self._write_imu(state)
         self.ticks += 1
+
+    def tick(self) -> None:
+        """Advance the emulated world by one control period, synchronously."""
+        request = self.next_request()
+        if request is not None:
+            self.complete(request, run_request(self.backend, request))
 
     def _write_imu(self, state: BodyState) -> None:
         gyro = state.gyro + self._gyro_bias + self.rng.normal(0, self.noise.gyro_sigma, 3)
@@ -170,8 +184,15 @@ class EmulatedRobot:
         self.backend.close()
 
 
+def run_request(backend: Backend, request: tuple) -> BodyState:
+    if request[0] == "reset":
+        return backend.reset()
+    return backend.step(request[1], request[2])
+
+
 def build_robot(backend: str = "pybullet", gap=None, seed: int = 0,
-                cm_map: reg.Cm730Map = reg.CUSTOM_CM730) -> EmulatedRobot:
+                cm_map: reg.Cm730Map = reg.CUSTOM_CM730, separate_process: bool = False,
+                realtime: bool = False) -> EmulatedRobot:
     """The fake robot's world: the PyBullet body with its reality gap (default), or the simple servo
     model for protocol tests ("simple")."""
     from simreal.workers.robot.gap import DEFAULT_GAP
@@ -182,8 +203,14 @@ def build_robot(backend: str = "pybullet", gap=None, seed: int = 0,
         return EmulatedRobot(SimpleServoBackend(), bus, seed=seed)
     if backend != "pybullet":
         raise ValueError(f"unknown fake-robot backend {backend!r}: use pybullet or simple")
-    from simreal.workers.robot.pybullet_backend import PyBulletBackend
-
     noise = SensorNoise(gap.gyro_noise_rad_s, gap.gyro_bias_rad_s, gap.acc_noise_m_s2)
+    if separate_process:  # the pty server: physics must not hold up the serial replies
+        from simreal.workers.robot.physics_process import ProcessBackend
+
+        body = ProcessBackend(gap, seed, realtime)
+    else:
+        from simreal.workers.robot.pybullet_backend import PyBulletBackend
+
+        body = PyBulletBackend(gap, seed)
     # the gap's latency is applied by the PyBullet plant's command queue
-    return EmulatedRobot(PyBulletBackend(gap, seed), bus, noise=noise, seed=seed)
+    return EmulatedRobot(body, bus, noise=noise, seed=seed)

@@ -7,6 +7,8 @@ import sys
 
 from simreal.workers.robot import registers as reg
 
+SERIAL_PRIORITY = 30  # above the worker's loop (20) and the physics (10): replies first
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--link", required=True, help="path of the symlink to the pty slave (the 'port')")
@@ -16,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CM730 register map to emulate (default: the robot's custom firmware)")
     parser.add_argument("--backend", choices=("pybullet", "simple"), default="pybullet",
                         help="physics: PyBullet with the gap (default) or a simple servo model (protocol tests)")
+    parser.add_argument("--no-realtime", action="store_true",
+                        help="do not ask for SCHED_FIFO for the real-time loop")
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
 
 
@@ -29,7 +33,8 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"fake-robot: {exc}", file=sys.stderr)
         return 2
-    robot = build_robot(args.backend, gap, args.seed, reg.CM730_MAPS[args.cm730])
+    robot = build_robot(args.backend, gap, args.seed, reg.CM730_MAPS[args.cm730], separate_process=True,
+                        realtime=not args.no_realtime)
     server = FakeRobotServer(robot, args.link)
 
     def _stop(signum, frame):  # noqa: ARG001
@@ -37,7 +42,12 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
-    print(f"fake robot ready: {args.link} -> {server.slave_name} (backend {args.backend}, seed {args.seed})",
+    rt = "normal scheduling"
+    if not args.no_realtime:
+        from simreal.workers.robot.realtime import enter_realtime
+
+        rt = enter_realtime(SERIAL_PRIORITY)[1]
+    print(f"fake robot ready: {args.link} -> {server.slave_name} (backend {args.backend}, seed {args.seed}, {rt})",
           flush=True)
     try:
         stats = server.serve(args.duration)

@@ -3,8 +3,10 @@
 `os.openpty()` gives a master/slave pair; the slave is put in raw mode (no echo, no line discipline, no
 XON/XOFF: every byte value passes) and PATH becomes a symlink to it, so the robot worker opens PATH as it
 would open /dev/ttyUSB0. One thread does everything, in real time: it answers the host's packets as they
-arrive (after each device's return delay) and steps the emulated robot every 10 ms on an absolute
-schedule, so that the physics never runs faster or slower than the wall clock.
+arrive (after each device's return delay) and starts a physics step of the emulated robot every 10 ms
+on an absolute schedule, so that the physics never runs faster or slower than the wall clock. With the
+PyBullet body the step runs in a child process (`physics_process`) and its result is written into the
+control tables when it arrives, so replies never wait for the physics.
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.
@@ -73,6 +75,8 @@ class FakeRobotServer:
 
     def serve(self, duration: float | None = None) -> ServerStats:
         """Run until `stop` is set (or `duration` s pass)."""
+        robot = self.robot
+        remote = hasattr(robot.backend, "submit")  # physics in another process: do not wait for it
         start = time.monotonic()
         next_tick = start + CONTROL_DT
         while not self.stop.is_set():
@@ -80,19 +84,17 @@ class FakeRobotServer:
             if duration is not None and now - start >= duration:
                 break
             if now >= next_tick:
-                t0 = time.monotonic()
-                self.robot.tick()
-                self.stats.ticks += 1
-                self.stats.tick_seconds.append(time.monotonic() - t0)
-                if len(self.stats.tick_seconds) > 1000:
-                    del self.stats.tick_seconds[:500]
+                self._tick(remote)
                 next_tick += CONTROL_DT
                 if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
                     self.stats.overruns += 1
                     next_tick = time.monotonic() + CONTROL_DT
                 continue
-            readable, _, _ = select.select([self.master], [], [], max(0.0, next_tick - now))
-            if readable:
+            fds = [self.master] + ([robot.backend.fileno()] if remote and robot.backend.outstanding else [])
+            readable, _, _ = select.select(fds, [], [], max(0.0, next_tick - now))
+            if remote and robot.backend.outstanding and robot.backend.fileno() in readable:
+                robot.complete(*robot.backend.result())
+            if self.master in readable:
                 try:
                     data = os.read(self.master, 4096)
                 except (BlockingIOError, InterruptedError):
@@ -103,6 +105,22 @@ class FakeRobotServer:
                 if data:
                     self._answer(data)
         return self.stats
+
+    def _tick(self, remote: bool) -> None:
+        t0 = time.monotonic()
+        robot = self.robot
+        if not remote:
+            robot.tick()
+        elif robot.backend.outstanding is not None:
+            self.stats.overruns += 1  # the physics has not finished the last period: skip this one
+        else:
+            request = robot.next_request()
+            if request is not None:
+                robot.backend.submit(request)
+        self.stats.ticks += 1
+        self.stats.tick_seconds.append(time.monotonic() - t0)
+        if len(self.stats.tick_seconds) > 1000:
+            del self.stats.tick_seconds[:500]
 
     def close(self) -> None:
         try:

@@ -115,6 +115,7 @@ class SerialPlant:
         self._last_servo: dict[int, float] = {}
         self._bad_cycles = 0
         self._checksum_seen = 0
+        self._gyro = np.zeros(3)
 
     # --- the Plant interface ----------------------------------------------------------------------
 
@@ -153,7 +154,9 @@ class SerialPlant:
 
     def read(self) -> SensorState:
         reading = self._cycle()
-        gyro = self.driver.map.gyro_from_block(reading.imu_block)
+        if reading.imu_block is not None:
+            self._gyro = self.driver.map.gyro_from_block(reading.imu_block)
+        gyro = self._gyro  # a missed IMU packet (the watchdog counts it): hold the last value
         return SensorState(
             t=round(self._next - CONTROL_DT - self._t0, 9),
             orientation=self.filter.q.copy(),

@@ -1,0 +1,52 @@
+"""`simreal worker robot --port PATH`: serve real trials on the robot (or the fake robot) over serial."""
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+from simreal.workers.robot import registers as reg
+from simreal.workers.robot.serial_plant import SAFE_STATES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--port", required=True, help="serial port of the CM730 (e.g. /dev/ttyUSB0) or the "
+                        "fake robot's link")
+    parser.add_argument("--baud", type=int, default=1_000_000)
+    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
+                        help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
+    parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, user/password)")
+    parser.add_argument("--no-confirm", action="store_true",
+                        help="do not wait for the operator's Enter before each trial (fake robot, demos)")
+    parser.add_argument("--safe-state", choices=SAFE_STATES, default="crouch",
+                        help="where a fall or a fault leaves the robot (default: crouch)")
+    parser.add_argument("--cm730", choices=sorted(reg.CM730_MAPS), default="custom",
+                        help="CM730 register map (default: the robot's custom firmware)")
+    parser.add_argument("--name", help="worker name (default real-<host>-<pid>)")
+    parser.add_argument("--max-trials", type=int, help="exit after this many trials")
+    parser.add_argument("--log-level", default="WARNING")
+
+
+def run(args: argparse.Namespace) -> int:
+    from simreal.broker.worker_loop import WorkerRefused, serve
+    from simreal.workers.robot.worker import RobotWorker
+
+    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    worker = RobotWorker(args.port, args.baud, confirm=not args.no_confirm, safe_state=args.safe_state,
+                         cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True))
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda signum, frame: worker.on_signal(signum))
+    print(f"robot worker on {args.port} (safe state {args.safe_state}"
+          f"{', no confirmation' if args.no_confirm else ''})", flush=True)
+    try:
+        serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config,
+              worker_name=args.name, on_ready=worker.on_ready, stop=worker.stop, max_trials=args.max_trials)
+    except WorkerRefused as exc:
+        print(f"error: refused by the broker: {exc}", file=sys.stderr)
+        return 3
+    except KeyboardInterrupt:
+        pass
+    print(f"robot worker stopped after {worker.trials} trial(s)", flush=True)
+    return 0

@@ -1,0 +1,122 @@
+"""One real trial: the safety rules around a walk on the robot (or the fake robot) over its serial port.
+
+Order of events, each rule before anything moves:
+1. the parameters are checked against the bounds (the study's, or the scenario's): out of bounds →
+   `ParamsRefused`, the port is never opened;
+2. the operator confirms that the robot stands ready (unless confirm=False);
+3. the port is opened, the plant powers the servos, ramps to the start pose, and the walk runs in real
+   time; a fall stops the gait and brings the robot to its safe state (the walk calls `safe_stop`);
+4. a watchdog fault → `PlantFault` (the robot is in its safe state, the reason says why); an interrupt
+   (SIGINT/SIGTERM, a cancel) → `PlantInterrupted`: never a result.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import threading
+from collections.abc import Callable
+
+from simreal.workers.robot import registers as reg
+from simreal.workers.robot.serial_plant import PlantFault, PlantInterrupted, SerialPlant
+
+__all__ = ["run_real_trial", "walk_real", "check_bounds", "ParamsRefused", "PlantFault", "PlantInterrupted"]
+
+
+class ParamsRefused(ValueError):
+    """Parameters outside the allowed bounds: refused before the robot moves."""
+
+
+def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]]) -> dict[str, float]:
+    """Every bounded parameter present, finite and inside [lo, hi]; no unknown parameters."""
+    unknown = sorted(set(params) - set(bounds))
+    if unknown:
+        raise ParamsRefused(f"unknown parameter(s) {', '.join(unknown)}; bounded are {', '.join(bounds)}")
+    out = {}
+    for name, (lo, hi) in bounds.items():
+        if name not in params:
+            raise ParamsRefused(f"parameter {name} missing")
+        try:
+            value = float(params[name])
+        except (TypeError, ValueError):
+            raise ParamsRefused(f"parameter {name} = {params[name]!r} is not a number") from None
+        if not math.isfinite(value) or not lo <= value <= hi:
+            raise ParamsRefused(f"parameter {name} = {value} outside its bounds [{lo}, {hi}]: refused "
+                                "before anything moves")
+        out[name] = value
+    return out
+
+
+def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_000, seed: int = 0,
+              safe_state: str = "crouch", interrupt: threading.Event | None = None,
+              progress: Callable[[float], None] | None = None, cm_map: reg.Cm730Map = reg.CUSTOM_CM730,
+              bounds: dict[str, tuple[float, float]] | None = None) -> dict:
+    """Check bounds, open the port, walk once in real time; return the trial's fields."""
+    from simreal.workers.gait.open_loop import OpenLoopGait
+    from simreal.workers.gait.walk import run_walk
+    from simreal.workers.robot.direct import trial_fields
+    from simreal.workers.robot.driver import Cm730Driver, LinkError
+
+    params = check_bounds(scenario.validate(params), bounds if bounds is not None else scenario.bounds)
+    interrupt = interrupt or threading.Event()
+    try:
+        driver = Cm730Driver.open(port, baud, cm_map=cm_map)
+    except LinkError as exc:
+        raise PlantFault(str(exc)) from exc
+    plant = SerialPlant(driver, safe_state=safe_state, interrupt=interrupt,
+                        start_pose=OpenLoopGait(scenario.gait_config()).halt_positions())
+    try:
+        result = run_walk(plant, scenario, params, seed=seed, trace=False, progress=progress,
+                          should_stop=interrupt.is_set)
+        if result.fall_reason == "stopped":
+            plant.safe_stop()
+            raise PlantInterrupted(f"{plant.interrupt_reason} at t = {result.sim_seconds:.2f} s; "
+                                   f"robot in its safe state ({safe_state})")
+    finally:
+        plant.close()
+    out = trial_fields(result)
+    out["safe_state_reached"] = plant.safe_state_reached if result.fell else None
+    return out
+
+
+def run_real_trial(scenario, params: dict[str, float], port: str, baud: int = 1_000_000,
+                   confirm: bool = True, seed: int = 0, safe_state: str = "crouch",
+                   input_fn: Callable[[str], str] = input) -> dict:
+    """`simreal trial --fidelity real`: one trial with the operator at the keyboard.
+
+    Returns cost, costs, fell, stability, penalty, distance_m (None: the robot does not know it),
+    sim_seconds, wall_seconds (and fall_reason, raw_stability). Raises ParamsRefused, PlantFault
+    (watchdog, link) or PlantInterrupted (Ctrl-C / SIGTERM: safe stop, no result).
+    """
+    from simreal.workers.gait.scenarios import get_scenario
+
+    scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    params = check_bounds(scenario.validate(params), scenario.bounds)
+    if confirm:
+        input_fn(f"Real trial of {scenario.name} with {params}: stand the robot up, then press Enter ")
+    interrupt = threading.Event()
+    installed = _install_interrupt(interrupt)
+    try:
+        return walk_real(scenario, params, port, baud, seed, safe_state, interrupt)
+    finally:
+        _restore(installed)
+
+
+def _install_interrupt(interrupt: threading.Event) -> dict:
+    """SIGINT/SIGTERM set `interrupt` (the plant stops safely); a second one raises KeyboardInterrupt."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def handler(signum, frame):  # noqa: ARG001
+        if interrupt.is_set():
+            raise KeyboardInterrupt
+        interrupt.set()
+
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, handler)
+    return old
+
+
+def _restore(old: dict) -> None:
+    for sig, handler in old.items():
+        signal.signal(sig, handler)

@@ -1,0 +1,149 @@
+"""The robot worker: real trials from the broker, walked on the robot over its serial port.
+
+`RobotWorker.evaluate(ctx)` is the `serve(fidelity="real", ...)` callback; `on_ready()` runs before each
+pull. The safety rules (issue 5):
+- out-of-bounds parameters are refused (TrialFailed) before the port is opened;
+- before each trial the operator confirms (Enter) that the robot stands ready, unless confirm=False;
+  after a fall or a fault the prompt asks for a reset first; while the port is missing (robot off, fake
+  robot restarting) the worker waits and pulls nothing;
+- a fall: safe state, the result has fell = True; a watchdog fault: TrialFailed(reason);
+- SIGINT/SIGTERM during a trial: safe stop, TrialInterrupted, then the worker stops; a broker cancel
+  stops the walk the same way (TrialInterrupted) and the worker goes on.
+The port is opened per trial, so a robot that went away and came back is simply used again.
+"""
+from __future__ import annotations
+
+import os
+import threading
+import time
+from collections.abc import Callable
+
+from simreal.workers.robot import registers as reg
+from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInterrupted, check_bounds, walk_real
+
+
+class RobotWorker:
+    def __init__(self, port: str, baud: int = 1_000_000, confirm: bool = True, safe_state: str = "crouch",
+                 cm_map: reg.Cm730Map = reg.CUSTOM_CM730, input_fn: Callable[[str], str] = input,
+                 say: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
+        self.port, self.baud, self.confirm, self.safe_state, self.cm_map = port, baud, confirm, safe_state, cm_map
+        self.input_fn, self.say = input_fn, say
+        self.stop = stop or threading.Event()
+        self.interrupt = threading.Event()  # set by a signal during a trial
+        self.interrupt_reason = "interrupted"
+        self.in_trial = False
+        self.in_prompt = False  # blocked in input(): only an exception gets out of it
+        self.needs_reset: str | None = None  # why the operator must reset the robot before the next trial
+        self.trials = 0
+
+    # --- serve() callbacks ----------------------------------------------------------------------------
+
+    def on_ready(self) -> None:
+        """Before each pull: wait for the port, then for the operator."""
+        if self.stop.is_set():
+            raise KeyboardInterrupt  # leave serve() between trials
+        self.in_prompt = True  # the wait below is interruptible like a prompt
+        announced = False
+        while not os.path.exists(self.port):
+            if not announced:
+                self.say(f"waiting for the robot on {self.port} ...")
+                announced = True
+            if self.stop.wait(0.2):
+                raise KeyboardInterrupt
+        self.in_prompt = False
+        if self.needs_reset:
+            if self.confirm:
+                self._ask(f"{self.needs_reset}: reset the robot (stand it up), then press Enter ")
+            else:
+                self.say(f"{self.needs_reset}; --no-confirm: assuming the robot was reset")
+            self.needs_reset = None
+        elif self.confirm:
+            self._ask("Robot standing ready for the next real trial? Press Enter ")
+
+    def _ask(self, prompt: str) -> None:
+        self.in_prompt = True
+        try:
+            self.input_fn(prompt)
+        except EOFError:
+            raise KeyboardInterrupt from None  # no operator (stdin closed): stop rather than walk blind
+        finally:
+            self.in_prompt = False
+
+    def evaluate(self, ctx) -> dict:
+        from simreal.broker.worker_loop import TrialFailed, TrialInterrupted
+        from simreal.workers.gait.scenarios import get_scenario
+
+        task = ctx.task or {}
+        try:
+            scenario = get_scenario(task.get("scenario", "ankle2d"))
+            scenario = _with_sequence(scenario, task)
+            params = check_bounds(scenario.validate(ctx.params), ctx.bounds or scenario.bounds)
+        except (ParamsRefused, ValueError) as exc:
+            raise TrialFailed(f"refused: {exc}") from None
+        stop_walk = _Either(self.interrupt, ctx.cancelled)
+        self.in_trial = True
+        try:
+            out = walk_real(scenario, params, self.port, self.baud, ctx.seed, self.safe_state, stop_walk,
+                            progress=lambda f: ctx.progress(f, "walking"), cm_map=self.cm_map,
+                            bounds=ctx.bounds or scenario.bounds)
+        except PlantInterrupted as exc:
+            self.needs_reset = "the last trial was interrupted"
+            reason = self.interrupt_reason if self.interrupt.is_set() else "cancelled by the broker"
+            raise TrialInterrupted(f"{reason}: {exc}") from None
+        except PlantFault as exc:
+            self.needs_reset = f"the last trial failed ({exc})"
+            raise TrialFailed(str(exc)) from None
+        finally:
+            self.in_trial = False
+            self.trials += 1
+            if self.interrupt.is_set():
+                self.stop.set()  # an operator's Ctrl-C ends the worker once the trial is reported
+        if out["fell"]:
+            self.needs_reset = f"the robot fell ({out['fall_reason']})"
+        components = {k: float(out[k]) for k in ("stability", "penalty", "sim_seconds", "wall_seconds",
+                                                 "raw_stability")}
+        return {"cost": float(out["cost"]), "costs": out["costs"], "fell": bool(out["fell"]),
+                "components": components}
+
+    def on_signal(self, signum: int) -> None:
+        """SIGINT/SIGTERM: in a trial, stop it safely (a second signal forces the way out); idle, leave."""
+        self.stop.set()
+        if self.in_trial and not self.interrupt.is_set():
+            import signal
+
+            self.interrupt_reason = f"stopped by {signal.Signals(signum).name}"
+            self.interrupt.set()
+            return
+        if self.in_prompt or self.interrupt.is_set():
+            raise KeyboardInterrupt  # out of input(), or a second signal during a trial
+
+
+class _Either:
+    """`is_set()` of either event: the walk stops for a signal or for a broker cancel."""
+
+    def __init__(self, a: threading.Event, b: threading.Event) -> None:
+        self.a, self.b = a, b
+
+    def is_set(self) -> bool:
+        return self.a.is_set() or self.b.is_set()
+
+    def set(self) -> None:
+        self.a.set()
+
+
+def _with_sequence(scenario, task: dict):
+    """Task overrides of the walking sequence (short walks for tests and demos)."""
+    changes = {k: float(task[k]) for k in ("on_spot_s", "forward_s", "forward_speed") if k in task}
+    seq = task.get("sequence")
+    if isinstance(seq, dict):
+        changes.update({k: float(v) for k, v in seq.items() if k in ("on_spot_s", "forward_s", "forward_speed")})
+    return scenario.with_sequence(**changes) if changes else scenario
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, step: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
