@@ -73,8 +73,13 @@ def run(args: argparse.Namespace) -> int:
             print(f"simreal trial: real trials are not available yet "
                   f"(simreal.workers.robot.real_trial.run_real_trial: {exc})", file=sys.stderr)
             return 3
-        result = run_real_trial(scenario=scenario.name, params=params, port=args.port, baud=args.baud,
-                                confirm=not args.no_confirm, seed=args.seed)
+        try:
+            result = run_real_trial(scenario=scenario.name, params=params, port=args.port, baud=args.baud,
+                                    confirm=not args.no_confirm, seed=args.seed)
+        except Exception as exc:  # noqa: BLE001 - refused params, a link fault, an interrupt: say which
+            print(f"simreal trial: real trial ended without a result: {type(exc).__name__}: {exc}",
+                  file=sys.stderr)
+            return 130 if type(exc).__name__ == "PlantInterrupted" else 1
     else:
         from simreal.workers.sim.trial import run_sim_trial
 
