@@ -1,0 +1,77 @@
+"""serve(): progress rides on heartbeats, cancellation reaches evaluate, interruptions and refusals."""
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from broker_cluster import STUDY
+from simreal.broker.worker_loop import TrialInterrupted, WorkerRefused, serve
+
+pytestmark = pytest.mark.slow
+
+
+def _serve_in_thread(cluster, fidelity, evaluate, name, **kwargs):
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def target():
+        try:
+            serve(fidelity, evaluate, connect=cluster.endpoint, worker_name=name, stop=stop, heartbeat=0.1, **kwargs)
+        except BaseException as exc:  # noqa: BLE001 - checked by the test
+            errors.append(exc)
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    return stop, thread, errors
+
+
+def _until(predicate, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "condition not reached"
+        time.sleep(0.02)
+
+
+def test_progress_cancellation_interruption_and_refusal(cluster):
+    cluster.start_broker("--lease", "2")
+    seen: dict[str, object] = {}
+    release = threading.Event()
+
+    def evaluate(ctx):
+        seen["ctx"] = ctx
+        if ctx.params["x1"] > 0.9:
+            raise TrialInterrupted("the robot fell at 40%")
+        ctx.progress(0.5, "halfway")
+        seen["cancelled"] = ctx.cancelled.wait(10.0)
+        release.wait(10.0)
+        return {"cost": 1.0}
+
+    threads = []
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        threads.append(_serve_in_thread(cluster, "real", evaluate, "robot-1", on_ready=lambda: seen.setdefault("ready", 1)))
+        tid = c.submit("s", "real", {"x1": 0.3}, repeats=4, seed=9)
+        _until(lambda: any(w["progress"] == 0.5 and w["message"] == "halfway" for w in c.status()["workers"]))
+        ctx = seen["ctx"]
+        assert (ctx.trial_id, ctx.fidelity, ctx.repeats, ctx.seed, ctx.attempt) == (tid, "real", 4, 9, 1)
+        assert ctx.bounds == {"x1": (0.0, 1.0)} and ctx.task == {"function": "forrester"} and seen["ready"] == 1
+
+        threads.append(_serve_in_thread(cluster, "real", evaluate, "robot-2"))
+        _until(lambda: bool(threads[1][2]))
+        assert isinstance(threads[1][2][0], WorkerRefused) and "robot-1" in str(threads[1][2][0])
+
+        c.abandon(tid)
+        _until(lambda: "cancelled" in seen)
+        assert seen["cancelled"] is True
+        release.set()
+        assert c.get(tid).state == "abandoned" and c.get(tid).cost is None  # its late result was ignored
+
+        tid2 = c.submit("s", "real", {"x1": 0.95})
+        record = c.wait(tid2, timeout=10)
+        assert record.state == "interrupted" and record.reasons == ["attempt 1 on robot-1: the robot fell at 40%"]
+    for stop, thread, _ in threads:
+        stop.set()
+        thread.join(10)
+        assert not thread.is_alive()
