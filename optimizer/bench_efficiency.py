@@ -8,6 +8,7 @@ set from the functions' known value ranges, the way the paper sets them "from in
 """
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -44,8 +45,6 @@ def run_one(function: str, method: str, seed: int, budget: float, options: dict[
         rs = GreedyRandomSearch(f.bounds, seed)
     else:
         raise ValueError(f"unknown method {method!r}: expected one of {METHODS}")
-    import time
-
     while spent < budget - 1e-9:
         t0 = time.perf_counter()
         if method == "mfes":

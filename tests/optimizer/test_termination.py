@@ -1,0 +1,33 @@
+"""The paper's entropy stopping rule."""
+import pytest
+
+from simreal.optimizer.termination import EntropyTermination
+
+
+def test_filter_is_the_papers_weighted_pair_of_last_two_values():
+    t = EntropyTermination(threshold=0.05, velocity=0.9, min_iterations=0, max_iterations=100)
+    assert t.update(0.5) == pytest.approx(0.5)
+    assert t.update(0.1) == pytest.approx(0.1 * 0.5 + 0.9 * 0.1)
+    assert t.update(0.02) == pytest.approx(0.1 * 0.1 + 0.9 * 0.02)  # 0.028 < 0.05
+    assert t.should_stop(3)
+
+
+def test_single_outlier_does_not_stop_and_min_iterations_hold():
+    t = EntropyTermination(threshold=0.05, velocity=0.9, min_iterations=5, max_iterations=100)
+    for v in (0.5, 0.4, 0.01):
+        t.update(v)
+    assert t.filtered[-1] == pytest.approx(0.049)
+    assert not t.should_stop(3)  # below threshold but before the minimum number of iterations
+    assert t.should_stop(5)
+    t.update(0.9)
+    assert not t.should_stop(6)
+
+
+def test_max_iterations_is_a_backstop_and_bad_settings_are_refused():
+    t = EntropyTermination(threshold=1e-9, velocity=0.9, min_iterations=1, max_iterations=4)
+    t.update(1.0)
+    assert not t.should_stop(3) and t.should_stop(4)
+    with pytest.raises(ValueError):
+        EntropyTermination(velocity=1.0)
+    with pytest.raises(ValueError):
+        EntropyTermination(min_iterations=10, max_iterations=5)
