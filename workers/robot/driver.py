@@ -107,7 +107,7 @@ class Cm730Driver:
             self.port.reset_input_buffer()  # stale bytes of an earlier, timed-out answer
             self.parser.clear()
             self.port.write(packet)
-        except (serial.SerialException, OSError) as exc:
+        except Exception as exc:  # noqa: BLE001 - SerialException, OSError, termios.error: the port is gone
             raise LinkError(f"serial write failed: {exc}") from exc
         self.stats.packets_sent += 1
         self.stats.bytes_sent += len(packet)
@@ -121,7 +121,7 @@ class Cm730Driver:
             try:
                 waiting = self.port.in_waiting
                 data = self.port.read(max(1, waiting))
-            except (serial.SerialException, OSError, TypeError) as exc:
+            except Exception as exc:  # noqa: BLE001 - whatever the port raises, it is gone
                 raise LinkError(f"serial read failed: {exc}") from exc
             if data:
                 self.stats.bytes_received += len(data)

@@ -71,12 +71,10 @@ class RobotWorker:
 
     def evaluate(self, ctx) -> dict:
         from simreal.broker.worker_loop import TrialFailed, TrialInterrupted
-        from simreal.workers.gait.scenarios import get_scenario
+        from simreal.workers.sim.worker import scenario_for_task  # the same task format as the sim worker
 
-        task = ctx.task or {}
+        scenario = scenario_for_task(ctx.task or {}, "ankle2d")
         try:
-            scenario = get_scenario(task.get("scenario", "ankle2d"))
-            scenario = _with_sequence(scenario, task)
             params = check_bounds(scenario.validate(ctx.params), ctx.bounds or scenario.bounds)
         except (ParamsRefused, ValueError) as exc:
             raise TrialFailed(f"refused: {exc}") from None
@@ -102,6 +100,8 @@ class RobotWorker:
             self.needs_reset = f"the robot fell ({out['fall_reason']})"
         components = {k: float(out[k]) for k in ("stability", "penalty", "sim_seconds", "wall_seconds",
                                                  "raw_stability")}
+        if out["fell"]:
+            components["safe_state_reached"] = float(bool(out["safe_state_reached"]))
         return {"cost": float(out["cost"]), "costs": out["costs"], "fell": bool(out["fell"]),
                 "components": components}
 
@@ -129,15 +129,6 @@ class _Either:
 
     def set(self) -> None:
         self.a.set()
-
-
-def _with_sequence(scenario, task: dict):
-    """Task overrides of the walking sequence (short walks for tests and demos)."""
-    changes = {k: float(task[k]) for k in ("on_spot_s", "forward_s", "forward_speed") if k in task}
-    seq = task.get("sequence")
-    if isinstance(seq, dict):
-        changes.update({k: float(v) for k, v in seq.items() if k in ("on_spot_s", "forward_s", "forward_speed")})
-    return scenario.with_sequence(**changes) if changes else scenario
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, step: float = 0.05) -> bool:
