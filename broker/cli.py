@@ -2,8 +2,13 @@
 from __future__ import annotations
 
 import argparse
+import fcntl
 import logging
+import os
+import sqlite3
 import sys
+
+import zenoh
 
 from simreal.broker.common_cli import stop_on_signals
 from simreal.broker.server import Broker
@@ -37,6 +42,34 @@ def run(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    ledger_dir = os.path.dirname(os.path.abspath(args.ledger))
+    if not os.path.isdir(ledger_dir):
+        print(f"error: the ledger's folder {ledger_dir} does not exist", file=sys.stderr)
+        return 2
+    # One broker per ledger: a second writer would hand the same trials out twice. The OS releases
+    # the lock when the holder dies, even by SIGKILL.
+    lock = open(args.ledger + ".lock", "a+")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        print(f"error: ledger {args.ledger} is in use by another broker (pid {lock.read().strip() or '?'})",
+              file=sys.stderr)
+        lock.close()
+        return 2
+    lock.seek(0)
+    lock.truncate()
+    lock.write(str(os.getpid()))
+    lock.flush()
     stop = stop_on_signals()
-    Broker(args.ledger, config, lease=args.lease, max_attempts=args.max_attempts, sync=args.sync).run(stop)
+    try:
+        Broker(args.ledger, config, lease=args.lease, max_attempts=args.max_attempts, sync=args.sync).run(stop)
+    except sqlite3.DatabaseError as exc:
+        print(f"error: ledger {args.ledger}: {exc}", file=sys.stderr)
+        return 2
+    except zenoh.ZError as exc:
+        print(f"error: cannot start the Zenoh session (is the endpoint in use?): {exc}", file=sys.stderr)
+        return 2
+    finally:
+        lock.close()
     return 0

@@ -8,6 +8,8 @@ Contract:
 - `load()` returns what the state machine needs to resume: studies, trials (with attempts, results,
   reasons) in submission order.
 - One writer: the broker's core thread. Other processes may read the file at any time (WAL).
+- Checkpoints (the only fsyncs under `synchronous=NORMAL`) run on a thread of their own every
+  `CHECKPOINT_S` seconds instead of inside a commit, so they do not stall a reply.
 
 Tables: studies(name, spec, created); trials(seq, trial_id, study, fidelity, params, repeats, seed,
 priority, state, attempts, cost, costs, fell, components, reasons, created, finished, finish_seq,
@@ -17,6 +19,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import threading
 from typing import Iterable
 
 from simreal.broker.events import Instruction, Log, Persist, PersistStudy, Trial
@@ -42,6 +45,9 @@ _UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' *
            + ", ".join(f"{c} = excluded.{c}" for c in _COLUMNS if c not in ("seq", "trial_id")))
 
 
+CHECKPOINT_S = 0.5
+
+
 class Ledger:
     def __init__(self, path: str, sync: str = "normal") -> None:
         self.path = path
@@ -49,9 +55,24 @@ class Ledger:
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute(f"PRAGMA synchronous={'FULL' if sync == 'full' else 'NORMAL'}")
         self._db.execute("PRAGMA foreign_keys=ON")
+        self._db.execute("PRAGMA wal_autocheckpoint=0")
         self._db.executescript(SCHEMA)
+        self._closing = threading.Event()
+        self._checkpointer = threading.Thread(target=self._checkpoint_loop, name="checkpoint", daemon=True)
+        self._checkpointer.start()
+
+    def _checkpoint_loop(self) -> None:
+        db = sqlite3.connect(self.path, isolation_level=None)
+        try:
+            while not self._closing.wait(CHECKPOINT_S):
+                db.execute("PRAGMA wal_checkpoint(PASSIVE)")
+        finally:
+            db.close()
 
     def close(self) -> None:
+        self._closing.set()
+        self._checkpointer.join()
+        self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)")
         self._db.close()
 
     def load(self) -> tuple[dict[str, dict], list[Trial]]:
