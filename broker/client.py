@@ -3,6 +3,7 @@
     with Client(connect=None, zenoh_config=None, timeout=5.0) as c:
         c.create_study(name, spec); tid = c.submit(study, fidelity, params, ...)
         c.wait(tid); for record in c.results(study): ...
+        page = c.finished(study, after=cursor, wait=1.0)    # cursor = the last record's finish_seq
 
 Every call is one query to the broker, retried until `timeout` when no reply comes (a broker restart):
 submissions are idempotent because the trial id is chosen here, before the first try. A call returns
@@ -83,6 +84,17 @@ class Client:
             if deadline is not None and time.monotonic() >= deadline:
                 raise TimeoutError(f"trial {trial_id} is still {record.state} after {timeout} s")
 
+    def finished(self, study: str, after: int = 0, since: float | None = None,
+                 wait: float = 0.0) -> list[TrialRecord]:
+        """One page (≤ 500) of the study's trials that finished after cursor `after` (a `finish_seq`)
+        and after wall time `since`, oldest finish first; waits up to `wait` seconds for the first."""
+        deadline = time.monotonic() + max(0.0, wait)
+        while True:
+            hold = min(30.0, max(0.0, deadline - time.monotonic()))
+            reply = self._call("finished", hold=hold, study=study, after=int(after), since=since, wait=hold)
+            if reply["records"] or time.monotonic() >= deadline:
+                return [TrialRecord.from_dict(r) for r in reply["records"]]
+
     def results(self, study: str, since: float | None = None, timeout: float | None = None) -> Iterator[TrialRecord]:
         """Finished trials of `study` in the order they finished (those finished after wall time `since`,
         or all), then each new one as it finishes; stops after `timeout` seconds without one (None:
@@ -90,13 +102,12 @@ class Client:
         after = 0
         quiet_since = time.monotonic()
         while True:
-            reply = self._call("finished", hold=HOLD, study=study, after=after, since=since, wait=HOLD)
-            for data in reply["records"]:
-                record = TrialRecord.from_dict(data)
+            records = self.finished(study, after=after, since=since, wait=HOLD)
+            for record in records:
                 after = max(after, record.finish_seq)
                 quiet_since = time.monotonic()
                 yield record
-            if timeout is not None and not reply["records"] and time.monotonic() - quiet_since >= timeout:
+            if timeout is not None and not records and time.monotonic() - quiet_since >= timeout:
                 return
 
     # ------------------------------------------------------------ operator

@@ -120,3 +120,21 @@ def test_results_iterator_loses_nothing_across_a_broker_restart(cluster):
         while len(seen) < 20:
             seen.append(next(it).trial_id)
     assert sorted(seen) == sorted(tids)
+
+
+def test_finished_pages_by_cursor_and_long_polls(cluster):
+    cluster.start_broker()
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        assert c.finished("s", after=0, wait=0.3) == []
+        cluster.worker()
+        tids = [c.submit("s", "sim", {"x1": i / 10}) for i in range(5)]
+        for tid in tids:
+            c.wait(tid, timeout=15)
+        page = c.finished("s")
+        assert [r.trial_id for r in page] == tids and [r.finish_seq for r in page] == [1, 2, 3, 4, 5]
+        assert [r.trial_id for r in c.finished("s", after=3)] == tids[3:]
+        t0 = time.monotonic()
+        late = c.submit("s", "sim", {"x1": 0.99})
+        assert [r.trial_id for r in c.finished("s", after=5, wait=10)] == [late]
+        assert time.monotonic() - t0 < 5
