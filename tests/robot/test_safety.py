@@ -1,0 +1,121 @@
+"""The robot worker's safety rules that need no broker: out-of-bounds refusal with nothing sent, the IMU
+watchdog (fake robot frozen), repeated checksum errors, the operator prompts."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from simreal.broker.worker_loop import TrialContext, TrialFailed
+from simreal.workers.gait.joints import N_JOINTS
+from simreal.workers.gait.plant import JointCommand
+from simreal.workers.robot.direct import EmulatedClock, LoopbackTransport
+from simreal.workers.robot.driver import Cm730Driver
+from simreal.workers.robot.emulated import build_robot
+from simreal.workers.robot.serial_plant import PlantFault, SerialPlant
+from simreal.workers.robot.worker import RobotWorker
+
+BOUNDS = {"ankle_tilt.p": (0.0, 1.0), "ankle_tilt.d": (0.0, 0.2)}
+
+
+def _ctx(params: dict) -> TrialContext:
+    return TrialContext("t1", "s", "real", 1, params, BOUNDS, 1, 0, {"scenario": "ankle2d"})
+
+
+@pytest.mark.parametrize("params, match", [
+    ({"ankle_tilt.p": 1.5, "ankle_tilt.d": 0.0}, "outside its bounds"),
+    ({"ankle_tilt.p": -0.1, "ankle_tilt.d": 0.0}, "outside its bounds"),
+    ({"ankle_tilt.p": float("nan"), "ankle_tilt.d": 0.0}, "not finite|outside"),
+    ({"ankle_tilt.p": 0.5}, "needs a value|missing"),
+])
+def test_out_of_bounds_is_refused_and_nothing_reaches_the_servos(fake_robot_factory, params, match):
+    fake = fake_robot_factory("--backend", "simple")
+    worker = RobotWorker(str(fake.link), confirm=False)
+    with pytest.raises(TrialFailed, match=match):
+        worker.evaluate(_ctx(params))
+    out = fake.stop()
+    assert re.search(r"\b0 requests\b", out), out  # not one packet arrived at the bus
+    assert worker.needs_reset is None
+
+
+def test_watchdog_trips_when_the_imu_goes_silent(fake_robot_factory):
+    fake = fake_robot_factory("--backend", "simple")
+    plant = SerialPlant(Cm730Driver.open(str(fake.link)), safe_state="torque-off", ramp_s=0.05, settle_s=0.05,
+                        start_pose=np.zeros(N_JOINTS))
+    try:
+        plant.reset()
+        for _ in range(20):
+            plant.write(JointCommand(np.zeros(N_JOINTS)))
+            plant.read()
+        os.kill(fake.proc.pid, signal.SIGSTOP)  # the board stops answering, the port stays open
+        t0 = time.monotonic()
+        with pytest.raises(PlantFault, match="no valid IMU packet from the CM730 for 1[0-9][0-9] ms"):
+            for _ in range(100):
+                plant.write(JointCommand(np.zeros(N_JOINTS)))
+                plant.read()
+        assert time.monotonic() - t0 < 0.5
+        assert plant.stopped
+    finally:
+        os.kill(fake.proc.pid, signal.SIGCONT)
+        plant.close()
+
+
+class _CorruptingTransport(LoopbackTransport):
+    """Flips the last byte of every reply after `after` writes: each status fails its checksum."""
+
+    def __init__(self, robot, after: int) -> None:
+        super().__init__(robot)
+        self.after = after
+        self.writes = 0
+
+    def write(self, data: bytes) -> int:
+        self.writes += 1
+        before = len(self._rx)
+        n = super().write(data)
+        if self.writes > self.after and len(self._rx) > before:
+            self._rx[-1] ^= 0xFF
+        return n
+
+
+def test_repeated_checksum_errors_halt_the_trial():
+    robot = build_robot("simple")
+    transport = _CorruptingTransport(robot, after=10**9)
+    plant = SerialPlant(Cm730Driver(transport, timeout=0.001), safe_state="torque-off", clock=EmulatedClock(robot),
+                        start_pose=np.zeros(N_JOINTS), ramp_s=0.05, settle_s=0.05)
+    plant.reset()
+    transport.after = transport.writes
+    with pytest.raises(PlantFault, match="checksum errors in 5 consecutive cycles"):
+        for _ in range(50):
+            plant.write(JointCommand(np.zeros(N_JOINTS)))
+            plant.read()
+    assert plant.stopped
+    # the safe stop went out: every servo limp (sync writes carry no reply to corrupt)
+    assert not any(robot.bus.servo(sid).torque_enabled for sid in range(1, 21))
+
+
+def test_operator_confirms_each_trial_and_is_asked_for_a_reset_after_a_fall(tmp_path):
+    link = tmp_path / "tty"
+    link.touch()  # the port exists
+    prompts = []
+    worker = RobotWorker(str(link), confirm=True, input_fn=prompts.append)
+    worker.on_ready()
+    assert "ready" in prompts[-1]
+    worker.needs_reset = "the robot fell (t=1.2 s: |fused pitch| 0.61 > 0.6 rad)"
+    worker.on_ready()
+    assert "fell" in prompts[-1] and "reset" in prompts[-1]
+    worker.on_ready()
+    assert "ready" in prompts[-1] and "reset" not in prompts[-1]
+
+
+def test_worker_waits_for_a_missing_port_and_leaves_on_stop(tmp_path):
+    said = []
+    worker = RobotWorker(str(tmp_path / "absent"), confirm=False, say=said.append)
+    threading.Timer(0.3, worker.stop.set).start()
+    with pytest.raises(KeyboardInterrupt):
+        worker.on_ready()
+    assert "waiting for the robot" in said[0]
