@@ -366,6 +366,9 @@ class Dispatch:
         if trial is None:
             return
         self._close_attempt(trial, body["attempt"], "done", now)
+        for entry in trial.attempts:  # a late result of an attempt already counted as lost
+            if entry["attempt"] == body["attempt"] and entry["outcome"] != "done":
+                entry["outcome"], entry["ended"] = "done", now
         trial.cost, trial.costs, trial.fell = body["cost"], body["costs"], body["fell"]
         trial.components, trial.duration = body["components"], body["duration"]
         self._finish(trial, "done", now)
@@ -374,6 +377,9 @@ class Dispatch:
     def _op_failure(self, body: dict, handle: int, now: float) -> None:
         trial = self._deliverable(body, handle, now)
         if trial is None:
+            return
+        if not self._holds(body):  # the failure of an attempt already counted as lost changes nothing
+            self._emit(Reply(handle, {"ok": True, "recorded": False, "state": trial.state}))
             return
         kind = "interrupted" if body["interrupted"] else "failed"
         self._close_attempt(trial, body["attempt"], f"{kind}: {body['reason']}", now)
