@@ -3,7 +3,8 @@
 Starts a broker and N instant function workers on a free loopback port. The round trip (median_ms,
 p99_ms) is measured with one trial in flight, so that it is the broker's own latency; the throughput
 with N trials in flight (N submitter threads, each submit -> wait), the pool kept busy, whose round
-trips are reported too (loaded_median_ms, loaded_p99_ms: by Little's law ≈ N / throughput). Then (unless --no-failover) measures how long until a SIGKILLed worker's sim trial is
+trips are reported too (loaded_median_ms, loaded_p99_ms: by Little's law ≈ N / throughput).
+Then (unless --no-failover) it measures how long until a SIGKILLed worker's sim trial is
 requeued (liveliness DELETE) and a SIGSTOPped one's (lease expiry), from the ledger's own timestamps.
 """
 from __future__ import annotations

@@ -29,6 +29,8 @@ from simreal.broker.events import (
 )
 from simreal.protocol.messages import FINISHED_STATES
 
+FORGET_WORKER_S = 600.0
+
 __all__ = ["Dispatch", "Event", "Instruction", "Log", "Persist", "PersistStudy", "Reply", "Request", "Tick", "Trial",
            "WorkerAlive", "WorkerGone"]
 
@@ -234,6 +236,9 @@ class Dispatch:
                 self._lose(trial, f"worker {event.worker} is gone (liveliness token deleted)", event.now)
 
     def _tick(self, now: float) -> None:
+        for name in [n for n, w in self.workers.items()
+                     if not w.alive and w.current is None and now - w.last_seen > FORGET_WORKER_S]:
+            del self.workers[name]  # long gone: keep `status` short across many worker restarts
         for trial_id, lease in list(self.leases.items()):
             if lease.deadline < now:
                 self._log(trial_id, "lease_expired", now, worker=lease.worker, attempt=lease.attempt)
@@ -281,11 +286,13 @@ class Dispatch:
         for key, value in params.items():
             lo, hi = bounds[key]
             if not lo <= value <= hi:
-                self._emit(error_reply(handle, "invalid", f"param {key}={value} is outside the study's bounds [{lo}, {hi}]"))
+                self._emit(error_reply(handle, "invalid",
+                                       f"param {key}={value} is outside the study's bounds [{lo}, {hi}]"))
                 return
         old = self.trials.get(body["trial_id"])
         if old is not None:
-            same = all(getattr(old, k) == body[k] for k in ("study", "fidelity", "params", "repeats", "seed", "priority"))
+            fields = ("study", "fidelity", "params", "repeats", "seed", "priority")
+            same = all(getattr(old, k) == body[k] for k in fields)
             if same:  # a resubmission after a lost reply
                 self._emit(Reply(handle, {"ok": True, "trial_id": old.trial_id, "existing": True}))
             else:

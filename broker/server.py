@@ -3,7 +3,8 @@
 Zenoh callbacks only enqueue (REFERENCE.md §9: callbacks must not block and run one at a time); one
 core thread takes each event, steps the state machine, commits the step's ledger writes, and only then
 sends the step's replies. Events that arrive while one step commits are stepped together and share
-one commit (group commit: still nothing is acknowledged before it is durable). A tick every `TICK` seconds expires leases and held long-polls.
+one commit (group commit: still nothing is acknowledged before it is durable). A tick every `TICK`
+seconds expires leases and held long-polls.
 """
 from __future__ import annotations
 

@@ -116,7 +116,8 @@ def float_map(path: str, value: Any) -> dict[str, float]:
     out = {}
     for key, item in value.items():
         if not isinstance(key, str) or not PARAM_RE.match(key):
-            raise ProtocolError(f"{path}: {key!r:.80} is not a valid name (a letter or '_', then up to 63 of [A-Za-z0-9_.])")
+            raise ProtocolError(f"{path}: {key!r:.80} is not a valid name "
+                                f"(a letter or '_', then up to 63 of [A-Za-z0-9_.])")
         out[key] = number()(f"{path}.{key}", item)
     return out
 

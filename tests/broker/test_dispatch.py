@@ -298,3 +298,14 @@ def test_restore_gives_running_trials_a_fresh_lease_and_requeues_nothing():
     assert restored.d.trials["t1"].state == "running"
     assert restored.result("w", "t1", 1)["recorded"] is True  # the worker re-delivers after a restart
     assert restored.pull("w2")[1]["assignment"]["trial_id"] == "t2"
+
+
+def test_long_gone_workers_are_forgotten_but_present_ones_kept(h):
+    h.req("hello", worker="old", fidelity="sim")
+    h.event(WorkerAlive("sim", "live", h.now))
+    h.event(WorkerAlive("sim", "old", h.now))
+    h.event(WorkerGone("sim", "old", h.now))
+    h.tick(599.0)
+    assert set(h.d.workers) == {"old", "live"}
+    h.tick(5.0)
+    assert set(h.d.workers) == {"live"}
