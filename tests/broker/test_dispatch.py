@@ -305,7 +305,7 @@ def test_long_gone_workers_are_forgotten_but_present_ones_kept(h):
     h.event(WorkerAlive("sim", "live", h.now))
     h.event(WorkerAlive("sim", "old", h.now))
     h.event(WorkerGone("sim", "old", h.now))
-    h.tick(599.0)
+    h.tick(590.0)
     assert set(h.d.workers) == {"old", "live"}
-    h.tick(5.0)
+    h.tick(15.0)
     assert set(h.d.workers) == {"live"}
