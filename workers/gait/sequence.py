@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-DEFAULT_FORWARD_SPEED = 0.2  # m/s; measured, see tests/sim/test_pybullet_plant.py
+DEFAULT_FORWARD_SPEED = 0.4  # m/s; the fastest that walked 30/30 seeds open loop (0.45: 1/10 fell)
 DEFAULT_ON_SPOT_S = 3.0
 DEFAULT_FORWARD_S = 7.0
 

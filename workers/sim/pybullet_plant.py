@@ -39,7 +39,8 @@ class SimConfig:
     (positionGain = this · time_step) and `velocity_gain`; torque caps.
     Gap — `mass_scale` per link kind of `RobotModelConfig.masses` (e.g. {"thigh": 1.05}),
     `trunk_mass_scale`, `trunk_com_offset` (m, trunk frame), `foot_friction` / `ground_friction` (μ,
-    PyBullet multiplies the two), `servo_gain_scale` (< 1 = more compliant), `backlash_rad` (total play),
+    PyBullet multiplies the two), `friction_anchor` (PyBullet's positional friction correction on the
+    soles: without it the standing robot creeps ≈ 5 mm/s at a 5 ms step), `servo_gain_scale` (< 1 = more compliant), `backlash_rad` (total play),
     `command_latency_cycles`, orientation noise σ per cycle and per-trial bias σ (rad, small random
     rotations), gyro noise / bias σ (rad/s), `quantize_encoders`, `ground_tilt` (roll, pitch; rad),
     pushes (force range N, duration s, mean interval s ± 25%, direction "sagittal" | "lateral" |
@@ -47,8 +48,8 @@ class SimConfig:
     tilt rad, joint offsets rad).
     """
 
-    time_step: float = 0.002
-    solver_iterations: int = 50
+    time_step: float = 0.005
+    solver_iterations: int = 30
     position_gain_per_s: float = 30.0
     velocity_gain: float = 1.0
     leg_torque_nm: float = 8.0
@@ -60,6 +61,7 @@ class SimConfig:
     trunk_com_offset: Vec3 = (0.0, 0.0, 0.0)
     foot_friction: float = 1.0
     ground_friction: float = 1.0
+    friction_anchor: bool = True  # positional friction correction: without it a standing robot creeps
     servo_gain_scale: float = 1.0
     backlash_rad: float = 0.0
     command_latency_cycles: int = 0
@@ -161,7 +163,8 @@ class PyBulletPlant:
         self._ids = [self._index[n] for n in JOINT_NAMES]
         self._foot_links = {side: self._index[f"{side}_ankle_roll"] for side in ("left", "right")}
         for link in self._foot_links.values():
-            p.changeDynamics(self._body, link, lateralFriction=s.foot_friction, physicsClientId=c)
+            p.changeDynamics(self._body, link, lateralFriction=s.foot_friction,
+                             frictionAnchor=int(s.friction_anchor), physicsClientId=c)
         dyn = p.getDynamicsInfo(self._body, -1, physicsClientId=c)
         self._com_local = np.array(dyn[3])  # trunk CoM in the trunk frame (getBase… returns the CoM frame)
         self._max_force = np.array([min(j.stall_torque_nm, s.leg_torque_nm if _is_leg(j.name)
@@ -169,7 +172,9 @@ class PyBulletPlant:
         self._max_speed = np.array([SERVO_SPEED_RAD_S[j.servo] for j in JOINTS])
 
         q0 = self.initial_positions + start_rng.normal(0.0, s.start_joint_offset_rad, N_JOINTS)
-        tilt = quat_from_rotvec(np.array([*start_rng.normal(0.0, s.start_tilt_rad, 2), 0.0]))
+        # the robot starts standing square on the (possibly tilted) ground, perturbed by a small tilt
+        tilt = quat_multiply(ground_q, quat_from_rotvec(np.array([*start_rng.normal(0.0, s.start_tilt_rad, 2),
+                                                                  0.0])))
         self._place(q0, tilt)
         self._orientation_bias = quat_from_rotvec(self._sensor_rng.normal(0.0, s.orientation_bias_rad, 3))
         self._gyro_bias = self._sensor_rng.normal(0.0, s.gyro_bias_rad_s, 3)
@@ -208,7 +213,9 @@ class PyBulletPlant:
             raise RuntimeError("reset() the plant before writing to it")
         if np.shape(command.positions) != (N_JOINTS,):
             raise ValueError(f"command.positions must have shape ({N_JOINTS},)")
-        self._queue.append(command)
+        # copy: a caller may reuse and mutate its arrays while the command waits out the latency
+        self._queue.append(JointCommand(np.array(command.positions, dtype=float),
+                                        np.array(command.stiffness, dtype=float)))
         if len(self._queue) > self.sim.command_latency_cycles:
             self._apply(self._queue.pop(0))
         c = self._client
@@ -257,6 +264,12 @@ class PyBulletPlant:
     @property
     def client(self) -> int:
         return self._client
+
+    def foot_positions(self) -> dict[str, np.ndarray]:
+        """World position of each ankle-roll (foot) frame, {"left": xyz, "right": xyz} (diagnostics)."""
+        return {side: np.array(p.getLinkState(self._body, link, computeForwardKinematics=True,
+                                              physicsClientId=self._client)[4])
+                for side, link in self._foot_links.items()}
 
     def _place(self, q0: np.ndarray, tilt: np.ndarray) -> None:
         """Set the joints to q0 and put the trunk so that the lowest sole sphere just touches the ground."""
