@@ -225,7 +225,9 @@ class MultiFidelityEntropySearch:
             raise ValueError("max_fall_probability must be in [0, 1]")
         t0 = time.perf_counter()
         rng = self._rng(0)
-        es = EntropySearch(self._posterior(), rng, self.n_representers, self.n_innovations)
+        post = self._posterior()
+        tp = time.perf_counter()
+        es = EntropySearch(post, rng, self.n_representers, self.n_innovations)
         t1 = time.perf_counter()
         feasible = {}
         if max_fall_probability is not None and "real" in names:
@@ -247,8 +249,9 @@ class MultiFidelityEntropySearch:
             gains=per_cost, raw_gains=raw,
             candidates={n: self._from_unit(best[FIDELITIES[n]][0]) for n in names},
             entropy=es.entropy,
-            timings={"representers_ep": t1 - t0, "acquisition": t2 - t1, "total": t2 - t0,
-                     "ep_sweeps": float(es.pmin.sweeps)},
+            timings={"posterior": tp - t0, "representers": es.timings["representers"], "ep": es.timings["ep"],
+                     "representers_ep": t1 - t0, "acquisition": t2 - t1, "total": t2 - t0,
+                     "ep_sweeps": float(es.pmin.sweeps), "delta_h_evaluations": float(es.n_evaluated)},
         )
         self._pending.append((u.copy(), chosen))
         filtered = self.termination.update(s.gain)

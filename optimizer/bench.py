@@ -153,11 +153,11 @@ def run(args: argparse.Namespace) -> int:
         summary["plots"] += _plot_efficiency(eff, out)
         summary["efficiency"] = {
             fn: {"budget": s["budget"],
-                 "verdict_mfes_beats_both_final": s.get("mfes_beats_both_final"),
-                 "verdict_mfes_beats_both_half_budget": s.get("mfes_beats_both_half"),
-                 "mean_log10_regret_second_half": s.get("mean_log10_regret_second_half"),
+                 "mfes_beats_both": s.get("mfes_beats_both"),
+                 "median_regret_at": s.get("median_regret_at"),
+                 "mean_log10_regret_10_to_100pct": s.get("mean_log10_regret_10_to_100pct"),
                  **{m: {k: v[k] for k in ("seeds", "final_median", "final_q25", "final_q75",
-                                          "half_budget_median", "mean_counts", "median_ask_s")}
+                                          "mean_counts", "median_ask_s")}
                     for m, v in s["methods"].items()}}
             for fn, s in eff["functions"].items()}
         summary["efficiency_wall_s"] = eff["wall_s"]

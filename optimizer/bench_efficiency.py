@@ -29,6 +29,7 @@ MODEL: dict[str, dict[str, float]] = {
                    mean_sim=200.0, mean_error=-250.0, noise_sim=0.1, noise_error=0.1),
 }
 BUDGET = {"forrester": 100.0, "branin": 150.0}
+REGRET_FLOOR = 1e-5
 
 
 def run_one(function: str, method: str, seed: int, budget: float, options: dict[str, Any] | None = None
@@ -100,18 +101,30 @@ def summarize(runs: list[dict[str, Any]], function: str, budget: float) -> dict[
         out["methods"][method] = {
             "seeds": len(rs), "median": med.tolist(), "q25": q25.tolist(), "q75": q75.tolist(),
             "final_median": float(med[-1]), "final_q25": float(q25[-1]), "final_q75": float(q75[-1]),
-            "half_budget_median": float(med[50]),
             "mean_counts": {k: float(np.mean([r["counts"][k] for r in rs])) for k in ("sim", "real")},
             "median_ask_s": float(np.median([r["median_ask_s"] for r in rs])),
         }
     m = out["methods"]
     if all(k in m for k in METHODS):
-        out["mfes_beats_both_final"] = bool(m["mfes"]["final_median"] < min(m["sfes"]["final_median"],
-                                                                          m["random"]["final_median"]))
-        out["mfes_beats_both_half"] = bool(m["mfes"]["half_budget_median"] < min(
-            m["sfes"]["half_budget_median"], m["random"]["half_budget_median"]))
-        # area under the log-regret curve over the second half of the budget: "at equal cost" overall
-        def auc(method: str) -> float:
-            return float(np.mean(np.log10(np.maximum(np.array(m[method]["median"][50:]), 1e-8))))
-        out["mean_log10_regret_second_half"] = {k: auc(k) for k in METHODS}
+        out.update(verdict(m))
     return out
+
+
+def verdict(m: dict[str, Any]) -> dict[str, Any]:
+    """MF-ES against both baselines at equal cost.
+
+    Regrets below REGRET_FLOOR count as solved (equal): both ES variants reach ~1e-6 on Forrester,
+    where the comparison is decided earlier in the budget. Reported: median regret at 25/50/75/100 %
+    of the budget, the mean log10 median regret over 10–100 % of the budget, and the verdict that
+    MF-ES is no worse at every checkpoint and better on the mean log regret than each baseline.
+    """
+    def floor(v: list[float]) -> np.ndarray:
+        return np.log10(np.maximum(np.asarray(v, float), REGRET_FLOOR))
+
+    checkpoints = {f"{p}%": {k: float(m[k]["median"][p]) for k in METHODS} for p in (25, 50, 75, 100)}
+    mean_log = {k: float(np.mean(floor(m[k]["median"][10:]))) for k in METHODS}
+    no_worse = all(floor([c["mfes"]])[0] <= floor([c["sfes"], c["random"]]).min() + 1e-12
+                   for c in checkpoints.values())
+    better = mean_log["mfes"] < min(mean_log["sfes"], mean_log["random"])
+    return {"median_regret_at": checkpoints, "mean_log10_regret_10_to_100pct": mean_log,
+            "mfes_beats_both": bool(no_worse and better)}

@@ -38,7 +38,8 @@ def measure(dim: int, n_obs: int, repeats: int, seed: int = 0) -> dict[str, Any]
     return {
         "dim": dim, "n_obs": n_obs, "repeats": repeats,
         "median_s": float(np.median(totals)), "min_s": float(np.min(totals)), "max_s": float(np.max(totals)),
-        "median_representers_ep_s": float(np.median([p["representers_ep"] for p in phases])),
-        "median_acquisition_s": float(np.median([p["acquisition"] for p in phases])),
+        **{f"median_{k}_s": float(np.median([p[k] for p in phases]))
+           for k in ("posterior", "representers", "ep", "acquisition")},
         "median_ep_sweeps": float(np.median([p["ep_sweeps"] for p in phases])),
+        "delta_h_evaluations": float(np.median([p["delta_h_evaluations"] for p in phases])),
     }

@@ -18,6 +18,8 @@ the sim part is known there.
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from scipy.special import ndtri
 
@@ -43,14 +45,21 @@ class EntropySearch:
             m, v = posterior.mean_var(x, 1.0)
             return log_expected_improvement(m, v, incumbent)
 
+        t0 = time.perf_counter()
         self.z, self.log_u = sample_representers(log_u, dim, n_representers, rng)
         self.mu_z, self.sigma_z, self.v_z = posterior.joint(self.z, 1.0)
         self.sigma_z += 1e-10 * np.trace(self.sigma_z) / len(self.z) * np.eye(len(self.z))
+        t1 = time.perf_counter()
         self.pmin: PMin = joint_min(self.mu_z, self.sigma_z)
+        self.timings = {"representers": t1 - t0, "ep": time.perf_counter() - t1}
+        self.n_evaluated = 0  # (candidate, fidelity) pairs whose ΔH was computed
         self.p = np.exp(self.pmin.logp)
         self.entropy = float(-(self.p * (self.pmin.logp + self.log_u)).sum())
         t = np.arange(n_innovations)
         self.omega = ndtri((t + 0.5) / n_innovations)
+        self._omega32 = self.omega.astype(np.float32)
+        self._logp32 = self.pmin.logp.astype(np.float32)
+        self._log_u32 = self.log_u.astype(np.float32)
 
     @staticmethod
     def incumbent(posterior: Posterior) -> float:
@@ -64,6 +73,7 @@ class EntropySearch:
     def delta_h(self, x: np.ndarray, fidelities: tuple[float, ...] = (0.0, 1.0)) -> np.ndarray:
         """ΔH at candidates x (C, d) for each δ in `fidelities`: shape (C, len(fidelities))."""
         x = np.atleast_2d(np.asarray(x, float))
+        self.n_evaluated += len(x) * len(fidelities)
         out = np.empty((len(x), len(fidelities)))
         for start in range(0, len(x), _CHUNK):
             xc = x[start:start + _CHUNK]
@@ -84,15 +94,20 @@ class EntropySearch:
         return self.entropy - self._expected_entropy(s)
 
     def _expected_entropy(self, s: np.ndarray) -> np.ndarray:
-        """mean_ω H' for the per-candidate slopes s (C, N): log p' = log p + s ω − ½ s²."""
-        base = self.pmin.logp[None, :] - 0.5 * s * s  # (C, N)
-        lp = base[:, None, :] + s[:, None, :] * self.omega[None, :, None]  # (C, T, N)
+        """mean_ω H' for the per-candidate slopes s (C, N): log p' = log p + s ω − ½ s².
+
+        The (C, T, N) tensor is float32: 3× faster exp/log, and its rounding (~1e-7 · H) is far below
+        the ΔH differences that decide anything (the termination threshold is 1e-3 by default).
+        """
+        s = s.astype(np.float32)
+        base = self._logp32[None, :] - 0.5 * s * s  # (C, N)
+        lp = base[:, None, :] + s[:, None, :] * self._omega32[None, :, None]  # (C, T, N)
         lp -= lp.max(axis=2, keepdims=True)
         e = np.exp(lp)
         tot = e.sum(axis=2, keepdims=True)
         lp -= np.log(tot)
         e /= tot
-        h = -(e * (lp + self.log_u[None, None, :])).sum(axis=2)  # (C, T)
+        h = -(e * (lp + self._log_u32[None, None, :])).sum(axis=2, dtype=np.float64)  # (C, T)
         return h.mean(axis=1)
 
     def entropy_after(self, mu_z: np.ndarray, sigma_z: np.ndarray) -> float:

@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_triangular
 from scipy.special import erfcx, log_ndtr
 
 _SQRT2 = np.sqrt(2.0)
@@ -160,7 +161,7 @@ def _ep_step(s, m, tau, nu, sq, lb, mq, var_q, eye):
 
 def _hessian(lb: np.ndarray, sq: np.ndarray, eye: np.ndarray) -> np.ndarray:
     """Hm = −T^½ B⁻¹ T^½ with B⁻¹ = L_B⁻ᵀ L_B⁻¹."""
-    linv = np.linalg.solve(lb, np.broadcast_to(eye, lb.shape))
+    linv = solve_triangular(lb, np.broadcast_to(eye, lb.shape), lower=True, check_finite=False)
     return -sq[:, :, None] * (linv.transpose(0, 2, 1) @ linv) * sq[:, None, :]
 
 
@@ -170,7 +171,7 @@ def _q_moments(s: np.ndarray, m: np.ndarray, tau: np.ndarray, nu: np.ndarray, ey
     b = eye + sq[:, :, None] * s * sq[:, None, :]
     lb = np.linalg.cholesky(b)
     # Σ_q = S − W ᵀW with W = L_B⁻¹ T^½ S
-    w = np.linalg.solve(lb, sq[:, :, None] * s)
+    w = solve_triangular(lb, sq[:, :, None] * s, lower=True, check_finite=False)  # batched
     var_q = np.maximum(np.diagonal(s, axis1=1, axis2=2) - (w * w).sum(1), 1e-300)
     r = nu - tau * m
     wr = np.einsum("kij,kj->ki", w, r)

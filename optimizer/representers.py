@@ -20,12 +20,12 @@ from scipy.special import erfcx, ndtr
 
 _LOG_SQRT_2PI = 0.5 * np.log(2.0 * np.pi)
 
+
 def log_h(z: np.ndarray) -> np.ndarray:
     """log(z Φ(z) + φ(z)), finite for every real z."""
     z = np.asarray(z, float)
     out = np.empty_like(z)
     pos = z >= 0
-
     zp = z[pos]
     out[pos] = np.log(zp * ndtr(zp) + np.exp(-0.5 * zp**2 - _LOG_SQRT_2PI))
     zn = -z[~pos]  # t = |z| > 0
@@ -38,9 +38,11 @@ def log_h(z: np.ndarray) -> np.ndarray:
     out[~pos] = res
     return out
 
+
 def log_expected_improvement(mean: np.ndarray, var: np.ndarray, incumbent: float) -> np.ndarray:
     sd = np.sqrt(np.maximum(var, 1e-300))
     return np.log(sd) + log_h((incumbent - mean) / sd)
+
 
 def sample_representers(
     log_measure: Callable[[np.ndarray], np.ndarray],

@@ -181,3 +181,16 @@ def test_history_termination_and_should_stop():
     assert not opt.should_stop()  # 5 tells < max 6 and ΔH above the (tiny) threshold
     opt.tell([0.0, 0.0], "sim", 1.0)
     assert opt.should_stop()  # the backstop
+
+
+def test_hyperparameters_fit_refits_every_few_tells_and_keeps_asking():
+    opt = _opt(hyperparameters="fit", refit_every=5, sigma_sim=5.0, sigma_error=5.0)
+    for x, f, y in _tells(9):
+        opt.tell(x, f, y)
+    first = opt.gp.kernel
+    assert first is not opt.prior_kernel  # refitted at the 5th tell
+    assert first.k_sim.sigma > 5.0  # Branin's values span hundreds: the fit raises the signal std
+    opt.tell([0.0, 0.0], "sim", float(BRANIN(np.array([0.0, 0.0]), "sim")))  # 10th tell: refit again
+    assert opt.gp.kernel is not first
+    s = opt.ask()
+    assert np.isfinite(s.gain)

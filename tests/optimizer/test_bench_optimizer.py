@@ -31,3 +31,28 @@ def test_bench_refuses_bad_arguments(tmp_path):
         [sys.executable, "-m", "simreal.cli.main", "bench", "optimizer", "--functions", "rosenbrock",
          "--out", str(tmp_path)], capture_output=True, text=True, timeout=60)
     assert proc.returncode != 0 and "unknown functions" in proc.stderr
+
+
+def test_regret_grid_is_a_step_function_of_cumulative_cost():
+    import numpy as np
+
+    from simreal.optimizer.bench_efficiency import regret_on_grid
+
+    trace = [(1.0, 5.0), (6.0, 2.0), (7.0, 0.5)]
+    got = regret_on_grid(trace, np.array([0.0, 0.99, 1.0, 5.9, 6.0, 100.0]), initial=9.0)
+    np.testing.assert_allclose(got, [9.0, 9.0, 5.0, 5.0, 2.0, 0.5])
+
+
+def test_verdict_needs_mfes_no_worse_at_every_checkpoint():
+    import numpy as np
+
+    from simreal.optimizer.bench_efficiency import verdict
+
+    def method(curve):
+        return {"median": list(curve)}
+
+    grid = np.linspace(0, 1, 101)
+    good = {"mfes": method(10 ** (-4 * grid)), "sfes": method(10 ** (-2 * grid)), "random": method(np.ones(101))}
+    assert verdict(good)["mfes_beats_both"]
+    late = dict(good, mfes=method(np.where(grid < 0.3, 2.0, 1e-6)))  # worse than sfes at 25 %
+    assert not verdict(late)["mfes_beats_both"]
