@@ -18,6 +18,7 @@ duration) with JSON text for the structured columns; events(seq, time, trial_id,
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
 import threading
 from typing import Iterable
@@ -48,6 +49,30 @@ _UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' *
 CHECKPOINT_S = 0.5
 
 
+def _load(db: sqlite3.Connection) -> tuple[dict[str, dict], list[Trial]]:
+    studies = {name: json.loads(spec) for name, spec in db.execute("SELECT name, spec FROM studies")}
+    trials = []
+    for row in db.execute(f"SELECT {', '.join(_COLUMNS)} FROM trials ORDER BY seq"):
+        data = dict(zip(_COLUMNS, row))
+        for column in _JSON_COLUMNS:
+            data[column] = json.loads(data[column]) if data[column] is not None else None
+        data["fell"] = None if data["fell"] is None else bool(data["fell"])
+        data["reasons"] = data["reasons"] or []
+        trials.append(Trial(**data))
+    return studies, trials
+
+
+def read_ledger(path: str) -> tuple[dict[str, dict], list[Trial]]:
+    """Studies and trials of a ledger file, opened read-only (the broker may be running or not)."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no ledger at {path}")
+    db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        return _load(db)
+    finally:
+        db.close()
+
+
 class Ledger:
     def __init__(self, path: str, sync: str = "normal") -> None:
         self.path = path
@@ -76,16 +101,7 @@ class Ledger:
         self._db.close()
 
     def load(self) -> tuple[dict[str, dict], list[Trial]]:
-        studies = {name: json.loads(spec) for name, spec in self._db.execute("SELECT name, spec FROM studies")}
-        trials = []
-        for row in self._db.execute(f"SELECT {', '.join(_COLUMNS)} FROM trials ORDER BY seq"):
-            data = dict(zip(_COLUMNS, row))
-            for column in _JSON_COLUMNS:
-                data[column] = json.loads(data[column]) if data[column] is not None else None
-            data["fell"] = None if data["fell"] is None else bool(data["fell"])
-            data["reasons"] = data["reasons"] or []
-            trials.append(Trial(**data))
-        return studies, trials
+        return _load(self._db)
 
     def apply(self, instructions: Iterable[Instruction]) -> None:
         """Write one step's changes in one transaction; commit before returning."""

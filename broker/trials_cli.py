@@ -43,8 +43,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--trial-id")
     p.add_argument("--wait", action="store_true", help="wait for the result and print it")
     p.add_argument("--json", action="store_true")
-    for p in sub.choices.values():
+    for name, p in sub.choices.items():
         add_connection(p)
+        if name in ("list", "show", "export"):
+            p.add_argument("--ledger", metavar="PATH",
+                           help="read this ledger file directly (read-only) instead of asking the broker")
 
 
 def parse_params(text: str) -> dict[str, float]:
@@ -98,8 +101,32 @@ def export(records: list[TrialRecord], fmt: str) -> str:
     return out.getvalue()
 
 
+class LedgerReader:
+    """The read side of `Client`, served from a ledger file: for post-mortems with no broker running."""
+
+    def __init__(self, path: str) -> None:
+        import sqlite3
+        from simreal.broker.ledger import read_ledger
+        try:
+            _, trials = read_ledger(path)
+        except (OSError, sqlite3.DatabaseError) as exc:
+            raise BrokerError("ledger", f"cannot read ledger {path}: {exc}") from None
+        self._records = [TrialRecord.from_dict(t.record()) for t in trials]
+
+    def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
+        return [r for r in self._records if study in (None, r.study) and state in (None, r.state)]
+
+    def get(self, trial_id: str) -> TrialRecord:
+        for record in self._records:
+            if record.trial_id == trial_id:
+                return record
+        raise BrokerError("unknown_trial", f"unknown trial {trial_id!r}")
+
+
 def run(args: argparse.Namespace) -> int:
     try:
+        if getattr(args, "ledger", None):
+            return _run(LedgerReader(args.ledger), args)
         with Client(args.connect, args.zenoh_config, timeout=args.timeout) as c:
             return _run(c, args)
     except BrokerError as exc:
@@ -107,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         return 1
 
 
-def _run(c: Client, args: argparse.Namespace) -> int:
+def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
     if args.action == "list":
         records = c.trials(args.study, args.state)
         if args.json:

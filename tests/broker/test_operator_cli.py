@@ -60,3 +60,23 @@ def test_params_parse_or_explain():
     for text in ("kp", "kp=abc", ",", "=1"):
         with pytest.raises(Exception, match="expected k=v|not a number|no parameters"):
             parse_params(text)
+
+
+def test_list_show_and_export_read_a_ledger_file_without_a_broker(cluster):
+    cluster.start_broker()
+    cluster.worker()
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        tid = c.submit("s", "sim", {"x1": 0.5})
+        c.wait(tid, timeout=10)
+        c.submit("s", "real", {"x1": 0.5})  # no robot: stays queued
+    cluster.broker.kill()
+    cluster.broker.wait()
+    listing = cluster.cli("trials", "list", "--ledger", cluster.ledger, "--state", "queued")
+    assert listing.returncode == 0 and tid not in listing.stdout and "queued" in listing.stdout
+    shown = json.loads(cluster.cli("trials", "show", tid, "--ledger", cluster.ledger, "--json").stdout)
+    assert shown["state"] == "done" and shown["attempts"][0]["outcome"] == "done"
+    exported = json.loads(cluster.cli("trials", "export", "--format", "json", "--ledger", cluster.ledger).stdout)
+    assert [r["state"] for r in exported] == ["done", "queued"]
+    missing = cluster.cli("trials", "list", "--ledger", str(cluster.tmp / "none.sqlite"))
+    assert missing.returncode == 1 and "no ledger at" in missing.stderr
