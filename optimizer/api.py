@@ -36,7 +36,8 @@ class NoFeasiblePoint(RuntimeError):
 class Suggestion:
     """x: parameters; fidelity: "sim" | "real"; gain: ΔH; gain_per_cost: ΔH/w of the chosen fidelity;
     gains: ΔH_i/w_i per fidelity compared (what the choice maximized); raw_gains: ΔH_i per fidelity;
-    candidates: the best x per fidelity; entropy: H(p_min) before the step; timings: seconds per phase."""
+    candidates: the best x per fidelity; entropy: H(p_min) before the step; timings: seconds per phase;
+    decision: the ask's sequence number."""
 
     x: np.ndarray
     fidelity: str
@@ -47,6 +48,7 @@ class Suggestion:
     candidates: dict[str, np.ndarray]
     entropy: float
     timings: dict[str, float] = field(default_factory=dict)
+    decision: int = -1  # sequence number of this ask (history[i]["decision"]), for withdraw()
 
 
 @dataclass
@@ -120,6 +122,8 @@ class MultiFidelityEntropySearch:
         self.told: list[_Told] = []
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
+        self._decisions = 0
+        self._last_termination_decision: int | None = None
 
     # ---- inputs -------------------------------------------------------------------------------
     def _to_unit(self, x: Any, what: str = "x") -> np.ndarray:
@@ -248,17 +252,31 @@ class MultiFidelityEntropySearch:
             x=self._from_unit(u), fidelity=chosen, gain=float(raw[chosen]), gain_per_cost=float(per_cost[chosen]),
             gains=per_cost, raw_gains=raw,
             candidates={n: self._from_unit(best[FIDELITIES[n]][0]) for n in names},
-            entropy=es.entropy,
+            entropy=es.entropy, decision=self._decisions,
             timings={"posterior": tp - t0, "representers": es.timings["representers"], "ep": es.timings["ep"],
                      "representers_ep": t1 - t0, "acquisition": t2 - t1, "total": t2 - t0,
                      "ep_sweeps": float(es.pmin.sweeps), "delta_h_evaluations": float(es.n_evaluated)},
         )
         self._pending.append((u.copy(), chosen))
         filtered = self.termination.update(s.gain)
-        self.history.append({"entropy": es.entropy, "delta_h": s.gain, "gain_per_cost": s.gain_per_cost,
-                             "filtered": filtered, "fidelity": chosen, "x": s.x.copy(), "y": None,
-                             "gains": dict(per_cost), "u": u.copy()})
+        self._last_termination_decision = self._decisions
+        self.history.append({"decision": self._decisions, "entropy": es.entropy, "delta_h": s.gain,
+                             "gain_per_cost": s.gain_per_cost, "filtered": filtered, "fidelity": chosen,
+                             "x": s.x.copy(), "y": None, "gains": dict(per_cost), "u": u.copy()})
+        self._decisions += 1
         return s
+
+    def withdraw(self, s: Suggestion) -> None:
+        """Undo an ask that will not be run: no longer pending, not a decision in history or termination."""
+        u = self._to_unit(s.x)
+        i = self._find_pending(u, s.fidelity)
+        if i is not None:
+            del self._pending[i]
+        self.history = [h for h in self.history if h["decision"] != s.decision]
+        if self._last_termination_decision == s.decision and self.termination.values:
+            self.termination.values.pop()
+            self.termination.filtered.pop()
+            self._last_termination_decision = None
 
     # ---- recommend and stop -------------------------------------------------------------------
     def recommend(self) -> tuple[np.ndarray, float, float]:

@@ -194,3 +194,18 @@ def test_hyperparameters_fit_refits_every_few_tells_and_keeps_asking():
     assert opt.gp.kernel is not first
     s = opt.ask()
     assert np.isfinite(s.gain)
+
+
+def test_withdraw_undoes_an_ask_that_is_not_run():
+    opt = _opt()
+    for x, f, y in _tells():
+        opt.tell(x, f, y)
+    kept = opt.ask(fidelity="sim")
+    dropped = opt.ask(fidelity="real")
+    assert len(opt.pending) == 2 and len(opt.history) == 2 and len(opt.termination.values) == 2
+    opt.withdraw(dropped)
+    assert [f for _, f in opt.pending] == ["sim"]
+    assert [h["decision"] for h in opt.history] == [kept.decision]
+    assert opt.termination.values == [kept.gain]
+    again = opt.ask(fidelity="real")  # the same state as before the withdrawn ask: the same point
+    np.testing.assert_allclose(again.x, dropped.x)
