@@ -2,6 +2,7 @@
 import dataclasses
 
 import numpy as np
+import pybullet as p
 import pytest
 
 from simreal.workers.gait.actions import CorrectiveActions
@@ -11,7 +12,8 @@ from simreal.workers.gait.joints import JOINT_INDEX, N_JOINTS
 from simreal.workers.gait.open_loop import OpenLoopGait
 from simreal.workers.gait.plant import CONTROL_DT, JointCommand
 from simreal.workers.gait.sequence import WalkSequence
-from simreal.workers.sim.pybullet_plant import PyBulletPlant, SimConfig
+from simreal.workers.sim.pybullet_plant import (PyBulletPlant, SimConfig, quat_from_rotvec, quat_multiply,
+                                                rotate)
 
 FALL = FallThresholds()
 
@@ -204,3 +206,42 @@ def test_safe_stop_lets_the_robot_collapse_and_close_is_idempotent():
     assert last.trunk_height < 0.4
     plant.close()
     plant.close()
+
+
+def test_compliance_and_backlash_let_the_loaded_joints_give():
+    quiet = SimConfig().without_noise()
+    knee, ankle = JOINT_INDEX["left_knee"], JOINT_INDEX["left_ankle_pitch"]
+    errors = {}
+    for name, sim in (("stiff", quiet), ("soft", dataclasses.replace(quiet, servo_gain_scale=0.5)),
+                      ("play", dataclasses.replace(quiet, backlash_rad=0.04))):
+        with PyBulletPlant(sim) as plant:
+            plant.reset()
+            last = stand(plant, 1.5, plant.initial_positions)[-1]
+            errors[name] = last.joint_positions - plant.initial_positions
+    assert abs(errors["soft"][ankle]) > 2 * abs(errors["stiff"][ankle])
+    # in the play the knee hangs at the edge of its ±0.02 rad band, which the stiff knee never reaches
+    assert abs(errors["stiff"][knee]) < 0.005 and 0.015 < abs(errors["play"][knee]) < 0.03
+
+
+def test_quaternion_helpers_match_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a, b, v = rng.normal(size=(3, 3))
+        qa, qb = quat_from_rotvec(a), quat_from_rotvec(b)
+        m = Rotation.from_rotvec(a).as_matrix()
+        assert rotate(qa, v) == pytest.approx(m @ v)
+        assert rotate(qa, v, inverse=True) == pytest.approx(m.T @ v)
+        w, x, y, z = quat_multiply(qa, qb)
+        expected = (Rotation.from_rotvec(a) * Rotation.from_rotvec(b)).as_matrix()
+        assert Rotation.from_quat([x, y, z, w]).as_matrix() == pytest.approx(expected)
+
+
+def test_gyro_is_the_body_rate():
+    with PyBulletPlant(SimConfig().without_noise()) as plant:
+        plant.reset()
+        state = stand(plant, 0.3, plant.initial_positions)[-1]
+        world_rate = np.array(p.getBaseVelocity(plant.body, physicsClientId=plant.client)[1])
+    assert state.gyro == pytest.approx(rotate(state.extra["true_orientation"], world_rate, inverse=True),
+                                       abs=1e-12)

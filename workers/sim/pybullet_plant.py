@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import tempfile
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -112,7 +113,8 @@ def default_initial_positions() -> np.ndarray:
 
 
 class PyBulletPlant:
-    """The simulated robot. `gui=True` opens PyBullet's viewer (and paces nothing: watch at sim speed)."""
+    """The simulated robot. `gui=True` opens PyBullet's viewer, follows the robot with the camera and
+    holds the simulation to real time so that a person can watch."""
 
     def __init__(self, sim: SimConfig | None = None, model: RobotModelConfig | None = None, seed: int = 0,
                  gui: bool = False, initial_positions: np.ndarray | None = None) -> None:
@@ -183,6 +185,7 @@ class PyBulletPlant:
         self._queue: list[JointCommand] = []
         self._targets = q0.copy()
         self._t = 0.0
+        self._wall0 = time.perf_counter()
         self._stopped = False
         self._apply(JointCommand(q0))
         return self.read()
@@ -226,6 +229,17 @@ class PyBulletPlant:
             p.stepSimulation(physicsClientId=c)
             self._t += self.sim.time_step
         self._t = round(self._t, 9)
+        if self.gui:
+            self._pace()
+
+    def _pace(self) -> None:
+        """GUI only: follow the robot with the camera and hold simulated time to wall time."""
+        if round(self._t / CONTROL_DT) % 10 == 0:
+            com, _ = p.getBasePositionAndOrientation(self._body, physicsClientId=self._client)
+            p.resetDebugVisualizerCamera(1.2, 60, -15, com, physicsClientId=self._client)
+        ahead = self._t - (time.perf_counter() - self._wall0)
+        if ahead > 0:
+            time.sleep(ahead)
 
     def safe_stop(self) -> None:
         """Torque off: every motor's force limit to zero (the sim robot collapses like the real one)."""
@@ -367,9 +381,14 @@ def quat_from_rotvec(v: np.ndarray) -> np.ndarray:
 
 
 def rotate(q: np.ndarray, v: np.ndarray, inverse: bool = False) -> np.ndarray:
-    """R(q) v (or R(q)ᵀ v): v rotated from the body into the world frame (or back)."""
-    w, u = q[0], np.asarray(q[1:])
+    """R(q) v (or R(q)ᵀ v): v rotated from the body into the world frame (or back).
+
+    v' = v + 2w (u × v) + 2 u × (u × v) with q = (w, u); written out because np.cross costs ≈ 40 µs.
+    """
+    w, x, y, z = (float(c) for c in q)
     if inverse:
-        u = -u
-    t = 2.0 * np.cross(u, v)
-    return np.asarray(v) + w * t + np.cross(u, t)
+        x, y, z = -x, -y, -z
+    vx, vy, vz = (float(c) for c in v)
+    tx, ty, tz = 2.0 * (y * vz - z * vy), 2.0 * (z * vx - x * vz), 2.0 * (x * vy - y * vx)
+    return np.array([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)])
