@@ -53,12 +53,12 @@ class Client:
         return bool(self._call("create_study", study=name, spec=_plain(spec))["created"])
 
     def submit(self, study: str, fidelity: str, params: dict[str, float], repeats: int = 1, seed: int = 0,
-               priority: int = 0, trial_id: str | None = None) -> str:
+               priority: int = 0, trial_id: str | None = None, meta: dict | None = None) -> str:
         """Queue a trial; it is committed to the ledger when this returns its id."""
         trial_id = trial_id or uuid.uuid4().hex[:20]
         reply = self._call("submit", study=study, fidelity=fidelity,
                            params={k: float(v) for k, v in params.items()}, repeats=int(repeats), seed=int(seed),
-                           priority=int(priority), trial_id=trial_id)
+                           priority=int(priority), trial_id=trial_id, meta=_plain(meta or {}))
         return str(reply["trial_id"])
 
     def get(self, trial_id: str) -> TrialRecord:

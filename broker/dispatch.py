@@ -224,7 +224,9 @@ class Dispatch:
         worker.last_seen = min(worker.last_seen, event.now - self.presence)
         if self.real_holder == event.worker:
             self.real_holder = None
-        self._pulls[worker.fidelity] = [p for p in self._pulls[worker.fidelity] if p.worker != event.worker]
+        for pull in [p for p in self._pulls[worker.fidelity] if p.worker == event.worker]:
+            self._pulls[worker.fidelity].remove(pull)  # answered so that the shell lets its query go
+            self._emit(Reply(pull.handle, {"ok": True, "assignment": None}))
         for trial_id, lease in list(self.leases.items()):
             if lease.worker != event.worker:
                 continue
@@ -300,7 +302,7 @@ class Dispatch:
             return
         self._seq += 1
         trial = Trial(body["trial_id"], body["study"], body["fidelity"], dict(params), body["repeats"], body["seed"],
-                      body["priority"], "queued", now, self._seq)
+                      body["priority"], "queued", now, self._seq, meta=dict(body.get("meta") or {}))
         self._add(trial)
         self._persist(trial)
         self._log(trial.trial_id, "submitted", now, fidelity=trial.fidelity)

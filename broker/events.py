@@ -95,6 +95,7 @@ class Trial:
     finished: float | None = None
     finish_seq: int = 0
     duration: float | None = None
+    meta: dict[str, Any] = field(default_factory=dict)  # the submitter's notes (the daemon's decision)
 
     def record(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items() if k != "seq"} | {"attempts": [dict(a) for a in self.attempts],

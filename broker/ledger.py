@@ -13,7 +13,7 @@ Contract:
 
 Tables: studies(name, spec, created); trials(seq, trial_id, study, fidelity, params, repeats, seed,
 priority, state, attempts, cost, costs, fell, components, reasons, created, finished, finish_seq,
-duration) with JSON text for the structured columns; events(seq, time, trial_id, kind, detail).
+duration, meta) with JSON text for the structured columns; events(seq, time, trial_id, kind, detail).
 """
 from __future__ import annotations
 
@@ -32,15 +32,15 @@ CREATE TABLE IF NOT EXISTS trials (
     fidelity TEXT NOT NULL, params TEXT NOT NULL, repeats INTEGER NOT NULL, seed INTEGER NOT NULL,
     priority INTEGER NOT NULL, state TEXT NOT NULL, attempts TEXT NOT NULL, cost REAL, costs TEXT,
     fell INTEGER, components TEXT, reasons TEXT NOT NULL, created REAL NOT NULL, finished REAL,
-    finish_seq INTEGER NOT NULL DEFAULT 0, duration REAL);
+    finish_seq INTEGER NOT NULL DEFAULT 0, duration REAL, meta TEXT);
 CREATE TABLE IF NOT EXISTS events (
     seq INTEGER PRIMARY KEY AUTOINCREMENT, time REAL NOT NULL, trial_id TEXT, kind TEXT NOT NULL,
     detail TEXT NOT NULL);
 CREATE INDEX IF NOT EXISTS events_trial ON events(trial_id);
 """
-_JSON_COLUMNS = ("params", "attempts", "costs", "components", "reasons")
+_JSON_COLUMNS = ("params", "attempts", "costs", "components", "reasons", "meta")
 _COLUMNS = ("seq", "trial_id", "study", "fidelity", "params", "repeats", "seed", "priority", "state", "attempts",
-            "cost", "costs", "fell", "components", "reasons", "created", "finished", "finish_seq", "duration")
+            "cost", "costs", "fell", "components", "reasons", "created", "finished", "finish_seq", "duration", "meta")
 _UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' * len(_COLUMNS))}) "
            f"ON CONFLICT(trial_id) DO UPDATE SET "
            + ", ".join(f"{c} = excluded.{c}" for c in _COLUMNS if c not in ("seq", "trial_id")))
@@ -49,15 +49,25 @@ _UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' *
 CHECKPOINT_S = 0.5
 
 
+def _migrate(db: sqlite3.Connection) -> None:
+    """Bring a ledger written by an older simreal up to this schema (columns are only ever added)."""
+    columns = {row[1] for row in db.execute("PRAGMA table_info(trials)")}
+    if "meta" not in columns:
+        db.execute("ALTER TABLE trials ADD COLUMN meta TEXT")
+
+
 def _load(db: sqlite3.Connection) -> tuple[dict[str, dict], list[Trial]]:
     studies = {name: json.loads(spec) for name, spec in db.execute("SELECT name, spec FROM studies")}
     trials = []
-    for row in db.execute(f"SELECT {', '.join(_COLUMNS)} FROM trials ORDER BY seq"):
-        data = dict(zip(_COLUMNS, row))
+    present = {row[1] for row in db.execute("PRAGMA table_info(trials)")}
+    columns = [c for c in _COLUMNS if c in present]  # a read-only look at an older ledger lacks `meta`
+    for row in db.execute(f"SELECT {', '.join(columns)} FROM trials ORDER BY seq"):
+        data = dict.fromkeys(_COLUMNS) | dict(zip(columns, row))
         for column in _JSON_COLUMNS:
             data[column] = json.loads(data[column]) if data[column] is not None else None
         data["fell"] = None if data["fell"] is None else bool(data["fell"])
         data["reasons"] = data["reasons"] or []
+        data["meta"] = data["meta"] or {}
         trials.append(Trial(**data))
     return studies, trials
 
@@ -82,6 +92,7 @@ class Ledger:
         self._db.execute("PRAGMA foreign_keys=ON")
         self._db.execute("PRAGMA wal_autocheckpoint=0")
         self._db.executescript(SCHEMA)
+        _migrate(self._db)
         self._closing = threading.Event()
         self._checkpointer = threading.Thread(target=self._checkpoint_loop, name="checkpoint", daemon=True)
         self._checkpointer.start()

@@ -309,3 +309,11 @@ def test_long_gone_workers_are_forgotten_but_present_ones_kept(h):
     assert set(h.d.workers) == {"old", "live"}
     h.tick(15.0)
     assert set(h.d.workers) == {"live"}
+
+
+def test_a_gone_workers_held_pull_is_answered_empty_and_gets_no_trial(h):
+    handle, _ = h.pull("w", wait=5.0)
+    h.event(WorkerGone("sim", "w", h.now))
+    assert h.reply(handle) == {"ok": True, "assignment": None}
+    h.submit("t1")
+    assert h.d.trials["t1"].state == "queued"
