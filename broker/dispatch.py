@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import heapq
 import json
+import logging
 from typing import Any
 
 from simreal.broker.events import (
@@ -30,6 +31,7 @@ from simreal.broker.events import (
 from simreal.protocol.messages import FINISHED_STATES
 
 FORGET_WORKER_S = 600.0
+log = logging.getLogger("simreal.broker.dispatch")
 
 __all__ = ["Dispatch", "Event", "Instruction", "Log", "Persist", "PersistStudy", "Reply", "Request", "Tick", "Trial",
            "WorkerAlive", "WorkerGone"]
@@ -78,14 +80,20 @@ class Dispatch:
     # ------------------------------------------------------------ entry point
     def handle(self, event: Event) -> list[Instruction]:
         self._out = []
-        if isinstance(event, Request):
-            getattr(self, f"_op_{event.op}")(event.body, event.handle, event.now)
-        elif isinstance(event, WorkerAlive):
-            self._alive(event)
-        elif isinstance(event, WorkerGone):
-            self._gone(event)
-        elif isinstance(event, Tick):
-            self._tick(event.now)
+        try:
+            if isinstance(event, Request):
+                getattr(self, f"_op_{event.op}")(event.body, event.handle, event.now)
+            elif isinstance(event, WorkerAlive):
+                self._alive(event)
+            elif isinstance(event, WorkerGone):
+                self._gone(event)
+            elif isinstance(event, Tick):
+                self._tick(event.now)
+        except Exception as exc:  # a bug must not take the broker down; what was done so far is kept
+            log.exception("internal error on %r", event)
+            if isinstance(event, Request) and not any(isinstance(i, Reply) and i.handle == event.handle
+                                                      for i in self._out):
+                self._emit(error_reply(event.handle, "internal", f"internal error: {exc!r}"))
         out, self._out = self._out, []
         return out
 

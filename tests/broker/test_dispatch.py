@@ -25,13 +25,19 @@ class Harness:
         body = validate(REQUESTS[op], {"v": 1, **fields}, op)
         handle = next(self.handles)
         self.out = self.d.handle(Request(op, body, handle, self.now))
+        self._no_internal_errors()
         return handle, self.reply(handle)
+
+    def _no_internal_errors(self) -> None:
+        # Dispatch turns its own exceptions into "internal" replies so the broker survives them: none may occur
+        assert not [i for i in self.out if isinstance(i, Reply) and i.body.get("code") == "internal"], self.out
 
     def reply(self, handle: int) -> dict | None:
         return next((i.body for i in self.out if isinstance(i, Reply) and i.handle == handle), None)
 
     def event(self, event) -> list:
         self.out = self.d.handle(event)
+        self._no_internal_errors()
         return self.out
 
     def tick(self, dt: float) -> list:
@@ -317,3 +323,12 @@ def test_a_gone_workers_held_pull_is_answered_empty_and_gets_no_trial(h):
     assert h.reply(handle) == {"ok": True, "assignment": None}
     h.submit("t1")
     assert h.d.trials["t1"].state == "queued"
+
+
+def test_an_internal_error_is_answered_not_raised(h, monkeypatch, caplog):
+    def broken(*args):
+        raise RuntimeError("bug")
+    monkeypatch.setattr(h.d, "_op_status", broken)
+    out = h.d.handle(Request("status", {}, 99, h.now))
+    assert out == [Reply(99, {"ok": False, "code": "internal", "error": "internal error: RuntimeError('bug')"})]
+    assert "internal error" in caplog.text
