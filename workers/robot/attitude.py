@@ -13,6 +13,13 @@ accelerometer (specific force, body frame; at rest a = Rᵀ(0, 0, g), i.e. it po
 Roll and pitch are corrected by gravity; yaw is gyro-integrated only (no magnetometer). The correction
 is down-weighted when |a| departs from g (the trunk accelerates, e.g. at heel strike or in a fall), so
 that impacts do not tilt the estimate. Time constant of the tilt correction ≈ 1/k_P.
+
+Gains: while the robot walks, the trunk's accelerations bias the accelerometer's tilt (measured on the
+emulated robot: the accelerometer-only pitch is off by −0.02 rad on average over a walk, −0.07 rad in
+some seconds). The correction pulls the estimate towards that bias with rate k_P, so the default is a
+slow k_P = 0.2 /s (5 s): over a 10 s walk the estimate's pitch error stays ≈ −0.02 rad, where k_P = 1
+gave −0.06. The gyro bias is measured while the robot stands still before a trial (`set_bias`), so
+k_I = 0 by default (a k_I loop slow enough not to chase the walking bias would not converge in a trial).
 """
 from __future__ import annotations
 
@@ -64,7 +71,7 @@ def tilt_from_gravity(acc: np.ndarray) -> np.ndarray:
 class AttitudeFilter:
     """Complementary filter state: orientation q and gyro bias b; `update(gyro, acc, dt) -> q`."""
 
-    def __init__(self, k_p: float = 1.0, k_i: float = 0.05, acc_tolerance: float = 0.3) -> None:
+    def __init__(self, k_p: float = 0.2, k_i: float = 0.0, acc_tolerance: float = 0.3) -> None:
         self.k_p = k_p
         self.k_i = k_i
         self.acc_tolerance = acc_tolerance  # relative deviation of |a| from g at which trust drops to 0
@@ -78,6 +85,10 @@ class AttitudeFilter:
         self.bias = np.zeros(3)
         self.initialized = acc is not None
         return self.q.copy()
+
+    def set_bias(self, bias: np.ndarray) -> None:
+        """The gyro bias b measured at standstill (the mean gyro reading)."""
+        self.bias = np.asarray(bias, float).copy()
 
     def update(self, gyro: np.ndarray, acc: np.ndarray, dt: float) -> np.ndarray:
         gyro, acc = np.asarray(gyro, float), np.asarray(acc, float)

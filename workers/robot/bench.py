@@ -4,7 +4,8 @@ Starts `simreal fake-robot` (PyBullet backend, default gap) on a fresh pty link,
 plant's cycle (bulk read → attitude filter → sync write, paced on an absolute 10 ms schedule) for
 `--cycles` cycles holding the start pose. Reports the median period between cycle starts, the p99 of
 |period − 10 ms| (jitter), the median and p99 of the bulk-read round trip, and the bytes one cycle puts
-on the wire (measured; at 1 Mbps, 8N1, each byte takes 10 µs).
+on the wire (measured; at 1 Mbps, 8N1, each byte takes 10 µs). `--direct` adds the real-time factor
+of one direct evaluation of the emulated robot (the ground truth path, no pty).
 """
 from __future__ import annotations
 
@@ -25,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("pybullet", "simple"), default="pybullet",
                         help="fake robot physics (default pybullet, as in a real trial)")
     parser.add_argument("--port", help="use this port (a running fake robot or a robot) instead of starting one")
+    parser.add_argument("--direct", action="store_true",
+                        help="also time one direct evaluation of the emulated robot (no pty): its real-time factor")
     parser.add_argument("--no-realtime", action="store_true",
                         help="do not ask for SCHED_FIFO (the loops then follow the machine's load)")
 
@@ -116,6 +119,13 @@ def run(args: argparse.Namespace) -> int:
                     os.unlink(os.path.join(tmp, name))
                 os.rmdir(tmp)
     result["backend"] = args.backend if args.port is None else "external"
+    if args.direct:
+        from simreal.workers.robot.direct import evaluate_direct
+
+        out = evaluate_direct("ankle2d", {"ankle_tilt.p": 0.0, "ankle_tilt.d": 0.0}, seed=0)
+        result["direct_walk_s"] = round(out["sim_seconds"], 2)
+        result["direct_wall_s"] = round(out["wall_seconds"], 3)
+        result["direct_realtime_factor"] = round(out["sim_seconds"] / out["wall_seconds"], 2)
     if args.json:
         print(json.dumps(result))
     else:

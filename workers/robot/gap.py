@@ -36,7 +36,7 @@ class RealityGap:
     backlash_rad: float = 0.006
     command_latency_cycles: int = 1
     # IMU (applied by the emulation to the CM730's registers)
-    gyro_noise_rad_s: float = 0.03
+    gyro_noise_rad_s: float = 0.01
     gyro_bias_rad_s: float = 0.01
     acc_noise_m_s2: float = 0.15
     # disturbances and start state, as in the simulation's defaults

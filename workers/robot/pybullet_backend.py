@@ -5,7 +5,13 @@ accelerometer measures) from the CoM velocity by a backward difference over one 
 
     f_body = Rᵀ ((v_k − v_{k−1}) / Δt + (0, 0, g)),     Δt = CONTROL_DT,
 
-and the true gyro (the plant's own sensor noise is off in `RealityGap.to_sim_config`).
+and the gyro as the mean angular velocity over the period, from the orientations at its ends,
+
+    ω_body = 2 log(q_{k−1}⁻¹ ⊗ q_k) / Δt,
+
+as a MEMS gyro behind its anti-aliasing low-pass gives (the instantaneous rate sampled at 100 Hz
+aliases the foot impacts: integrated, it drifted ≈ 0.08 rad in a 10 s walk; the mean rate integrates
+to the true orientation). The plant's own sensor noise is off (`RealityGap.to_sim_config`).
 """
 from __future__ import annotations
 
@@ -26,17 +32,19 @@ class PyBulletBackend:
         self.seed = seed
         self.trials = 0
         self._v_prev = np.zeros(3)
+        self._q_prev = np.array([1.0, 0.0, 0.0, 0.0])
         self.last = None
 
     def _state(self, reading, first: bool = False) -> BodyState:
-        q = reading.extra["true_orientation"]
+        q = np.asarray(reading.extra["true_orientation"])
         v = np.asarray(reading.extra["base_velocity"])
         a = np.zeros(3) if first else (v - self._v_prev) / CONTROL_DT
-        self._v_prev = v
+        gyro = np.asarray(reading.gyro) if first else _mean_rate(self._q_prev, q, CONTROL_DT)
+        self._v_prev, self._q_prev = v, q
         f_body = self._rotate(q, a + np.array([0.0, 0.0, self.sim.gravity]), inverse=True)
         extra = {"base_position": reading.extra["base_position"], "trunk_height": reading.trunk_height,
                  "t": reading.t}
-        return BodyState(np.asarray(q), np.asarray(reading.gyro), f_body, reading.joint_positions, extra)
+        return BodyState(q, gyro, f_body, reading.joint_positions, extra)
 
     def reset(self) -> BodyState:
         # a new perturbation draw per stand-up, reproducible from the fake robot's seed
@@ -52,3 +60,16 @@ class PyBulletBackend:
 
     def close(self) -> None:
         self.plant.close()
+
+
+def _mean_rate(q0: np.ndarray, q1: np.ndarray, dt: float) -> np.ndarray:
+    """Body-frame angular velocity that turns q0 into q1 in dt: 2 log(q0⁻¹ ⊗ q1) / dt."""
+    from simreal.workers.robot.attitude import quat_multiply
+
+    d = quat_multiply(np.array([q0[0], -q0[1], -q0[2], -q0[3]]), q1)
+    if d[0] < 0:
+        d = -d  # the short way round
+    s = float(np.linalg.norm(d[1:]))
+    if s < 1e-12:
+        return 2.0 * d[1:] / dt
+    return 2.0 * np.arctan2(s, d[0]) * d[1:] / s / dt

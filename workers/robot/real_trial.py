@@ -49,12 +49,15 @@ def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]
 def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_000, seed: int = 0,
               safe_state: str = "crouch", interrupt: threading.Event | None = None,
               progress: Callable[[float], None] | None = None, cm_map: reg.Cm730Map = reg.CUSTOM_CM730,
-              bounds: dict[str, tuple[float, float]] | None = None) -> dict:
-    """Check bounds, open the port, walk once in real time; return the trial's fields."""
+              bounds: dict[str, tuple[float, float]] | None = None, realtime: bool = True) -> dict:
+    """Check bounds, open the port, walk once in real time; return the trial's fields.
+
+    realtime: run the walk's thread at SCHED_FIFO where permitted (`simreal.workers.robot.realtime`)."""
     from simreal.workers.gait.open_loop import OpenLoopGait
     from simreal.workers.gait.walk import run_walk
     from simreal.workers.robot.direct import trial_fields
     from simreal.workers.robot.driver import Cm730Driver, LinkError
+    from simreal.workers.robot.realtime import realtime as realtime_section
 
     params = check_bounds(scenario.validate(params), bounds if bounds is not None else scenario.bounds)
     interrupt = interrupt or threading.Event()
@@ -65,8 +68,9 @@ def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_0
     plant = SerialPlant(driver, safe_state=safe_state, interrupt=interrupt,
                         start_pose=OpenLoopGait(scenario.gait_config()).halt_positions())
     try:
-        result = run_walk(plant, scenario, params, seed=seed, trace=False, progress=progress,
-                          should_stop=interrupt.is_set)
+        with realtime_section(realtime):
+            result = run_walk(plant, scenario, params, seed=seed, trace=False, progress=progress,
+                              should_stop=interrupt.is_set)
         if result.fall_reason == "stopped":
             plant.safe_stop()
             raise PlantInterrupted(f"{plant.interrupt_reason} at t = {result.sim_seconds:.2f} s; "

@@ -82,7 +82,7 @@ class SerialPlant:
         imu_timeout_s: float = 0.1,
         max_bad_cycles: int = 5,
         ramp_s: float = 0.5,
-        settle_s: float = 0.5,
+        settle_s: float = 1.0,
         crouch_s: float = 1.0,
         interrupt: threading.Event | None = None,
         record_cycles: bool = False,
@@ -120,8 +120,8 @@ class SerialPlant:
     # --- the Plant interface ----------------------------------------------------------------------
 
     def reset(self) -> SensorState:
-        """Power the servos, take over from where the robot stands, ramp to the start pose, let the
-        attitude filter settle, and start the trial clock."""
+        """Power the servos, take over from where the robot stands, ramp to the start pose, stand still
+        for `settle_s` (the attitude filter settles and the gyro bias is measured), start the trial clock."""
         self.stopped = False
         self.safe_state_reached = False
         try:
@@ -146,9 +146,14 @@ class SerialPlant:
             self._cycle()
             s = k / ramp
             self.write(JointCommand((1 - s) * present + s * self.start_pose, np.ones(N_JOINTS)))
+        gyros = []
         for _ in range(max(1, round(self.settle_s / CONTROL_DT))):
-            self._cycle()
+            reading = self._cycle()
+            if reading.imu_block is not None:
+                gyros.append(self.driver.map.gyro_from_block(reading.imu_block))
             self.write(JointCommand(self.start_pose, np.ones(N_JOINTS)))
+        if gyros:  # the robot stands still: the mean gyro is its bias
+            self.filter.set_bias(np.mean(gyros, axis=0))
         self._t0 = self._next
         return self.read()
 
@@ -243,10 +248,12 @@ class SerialPlant:
             if now - self._last_imu >= self.imu_timeout_s - 1e-9:
                 self._fault(f"watchdog: no valid IMU packet from the CM730 for "
                             f"{(now - self._last_imu) * 1e3:.0f} ms")
-        for sid, ticks in reading.positions.items():
-            self._last_servo[sid] = now
-            i = self.driver.servo_ids.index(sid)
-            self._positions[i] = self.calibration.to_radians(np.array([ticks]))[0]
+        if reading.positions:
+            ticks = np.array([reading.positions.get(sid, -1) for sid in self.driver.servo_ids])
+            fresh = ticks >= 0  # a servo that did not answer keeps its last position
+            self._positions[fresh] = self.calibration.to_radians(ticks)[fresh]
+            for sid in reading.positions:
+                self._last_servo[sid] = now
         for sid, last in self._last_servo.items():
             if now - last >= self.imu_timeout_s - 1e-9:
                 self._fault(f"watchdog: no valid status from servo {sid} for {(now - last) * 1e3:.0f} ms")

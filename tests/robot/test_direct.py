@@ -1,0 +1,58 @@
+"""Direct evaluation of the emulated robot (no pty, faster than real time) and `simreal trial --fidelity
+real` against the fake robot."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from simreal.workers.gait.scenarios import get_scenario
+from simreal.workers.robot.direct import evaluate_direct
+from simreal.workers.robot.gap import RealityGap
+from simreal.workers.robot.real_trial import ParamsRefused, run_real_trial
+
+SHORT = get_scenario("ankle2d").with_sequence(on_spot_s=1.0, forward_s=1.0)
+EXPERT = {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0}
+FIELDS = {"cost", "costs", "fell", "stability", "penalty", "distance_m", "sim_seconds", "wall_seconds"}
+
+
+def test_direct_evaluation_is_reproducible_and_seeded():
+    a = evaluate_direct(SHORT, EXPERT, seed=3)
+    b = evaluate_direct(SHORT, EXPERT, seed=3)
+    c = evaluate_direct(SHORT, EXPERT, seed=4)
+    assert FIELDS <= set(a)
+    assert a["cost"] == b["cost"] and a["costs"] == [a["cost"]]
+    assert c["cost"] != a["cost"]
+    assert a["sim_seconds"] == pytest.approx(2.0) and not a["fell"]
+    assert a["distance_m"] > 0.0  # it walked forward
+
+
+def test_the_gap_changes_the_cost():
+    """The same walk with the default gap and with a gap of (almost) nothing but noise differ."""
+    none = RealityGap(trunk_mass_scale=1.0, trunk_com_offset=(0.0, 0.0, 0.0), foot_friction=1.0,
+                      servo_gain_scale=1.0, backlash_rad=0.0, command_latency_cycles=0)
+    with_gap = evaluate_direct(SHORT, EXPERT, seed=0)
+    without = evaluate_direct(SHORT, EXPERT, seed=0, gap=none)
+    assert abs(with_gap["cost"] - without["cost"]) > 0.05 * without["cost"]
+
+
+def test_real_trial_refuses_out_of_bounds_before_opening_the_port(tmp_path):
+    with pytest.raises(ParamsRefused, match="outside its bounds"):
+        run_real_trial("ankle2d", {"ankle_tilt.p": 2.0, "ankle_tilt.d": 0.0}, str(tmp_path / "no-such-port"),
+                       confirm=False)
+
+
+@pytest.mark.slow
+def test_simreal_trial_fidelity_real_against_the_fake_robot(fake_robot_factory):
+    fake = fake_robot_factory()
+    out = subprocess.run([sys.executable, "-m", "simreal.cli", "trial", "--fidelity", "real", "--port",
+                          str(fake.link), "--scenario", "ankle2d", "--params", "ankle_tilt.p=0.3,ankle_tilt.d=0",
+                          "--no-confirm", "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert FIELDS <= set(result)
+    assert result["sim_seconds"] == pytest.approx(get_scenario("ankle2d").sequence.duration, abs=0.02) or result["fell"]
+    assert result["wall_seconds"] >= result["sim_seconds"]  # real time
+    assert result["distance_m"] is None  # the robot does not know where it is
