@@ -60,11 +60,12 @@ class EmulatedClock:
 
 
 def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: RealityGap | None = None,
-                    safe_state: str = "crouch") -> dict:
+                    safe_state: str = "crouch", trace: bool = False) -> dict:
     """One real-fidelity walk on the emulated robot, faster than real time.
 
     Returns the fields of a sim trial: cost, costs, fell, stability, penalty, distance_m (from the
-    emulation's ground truth), sim_seconds, wall_seconds (and fall_reason).
+    emulation's ground truth), sim_seconds, wall_seconds (and fall_reason); with trace=True also
+    "trace": the controller's per-cycle trace as lists (for phase plots).
     """
     from simreal.workers.gait.open_loop import OpenLoopGait
     from simreal.workers.gait.scenarios import get_scenario
@@ -79,12 +80,14 @@ def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: Real
         plant = SerialPlant(driver, safe_state=safe_state, clock=EmulatedClock(robot),
                             start_pose=OpenLoopGait(scenario.gait_config()).halt_positions())
         start = robot.state.extra.get("base_position")
-        result = run_walk(plant, scenario, params, seed=seed, trace=False)
+        result = run_walk(plant, scenario, params, seed=seed, trace=trace)
         end = robot.state.extra.get("base_position")
     finally:
         robot.close()
     out = trial_fields(result)
     out["distance_m"] = None if start is None or end is None else float(end[0] - start[0])
+    if trace:
+        out["trace"] = {k: v.tolist() for k, v in result.trace.items()}
     return out
 
 
