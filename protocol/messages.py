@@ -7,7 +7,7 @@ that are not msgpack, a map missing a required field or carrying an unknown one,
 version, wrong types, values out of range, non-finite floats (a NaN cost would poison the GP).
 
 Message types (the design's "one trial's way"):
-    submit      trial request      study, fidelity, params, repeats, seed, priority, trial_id
+    submit      trial request      study, fidelity, params, repeats, seed, priority, trial_id, meta
     next        pull               worker, fidelity, wait  -> reply {"assignment": ASSIGNMENT | None}
     heartbeat   heartbeat/progress worker, fidelity, trial_id, attempt, progress, message
     result      result             worker, trial_id, attempt, cost, costs, fell, components, duration
@@ -168,7 +168,7 @@ REQUESTS: dict[str, dict[str, tuple[Check, Any]]] = {
         "study": (name, REQUIRED), "fidelity": (one_of(FIDELITIES), REQUIRED),
         "params": (float_map, REQUIRED), "repeats": (integer(1, 100_000), 1),
         "seed": (integer(0, 2**63 - 1), 0), "priority": (integer(-(2**31), 2**31 - 1), 0),
-        "trial_id": (name, REQUIRED),
+        "trial_id": (name, REQUIRED), "meta": (any_map, {}),
     },
     "hello": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED),
               "host": (optional(text(256)), None), "pid": (optional(integer(0, 2**31)), None)},

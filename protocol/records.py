@@ -30,6 +30,7 @@ class TrialRecord:
     finished: float | None
     finish_seq: int = 0
     duration: float | None = None
+    meta: dict[str, Any] | None = None  # the submitter's notes, e.g. the optimizer's decision
 
     @property
     def is_finished(self) -> bool:

@@ -18,10 +18,12 @@ SUBMIT = dict(study="s", fidelity="sim", params={"x1": 0.5}, repeats=1, seed=0, 
 
 
 def test_golden_bytes_of_a_trial_request():
-    # msgpack map, schema version first, fields in REQUESTS order: changing the wire format breaks this
+    # msgpack map, schema version first, fields in REQUESTS order: changing the wire format breaks this.
+    # `meta` (an optional map, here empty: a4 6d657461 80) was added within schema version 1: requests
+    # without it still decode (see test_a_request_without_meta_still_decodes).
     assert request("submit", **SUBMIT).hex() == (
-        "88a17601a57374756479a173a8666964656c697479a373696da6706172616d7381a27831cb3fe0000000000000"
-        "a77265706561747301a47365656400a87072696f7269747900a8747269616c5f6964a27431")
+        "89a17601a57374756479a173a8666964656c697479a373696da6706172616d7381a27831cb3fe0000000000000"
+        "a77265706561747301a47365656400a87072696f7269747900a8747269616c5f6964a27431a46d65746180")
     assert SCHEMA_VERSION == 1
 
 
@@ -29,7 +31,14 @@ def test_a_request_round_trips_with_defaults_filled():
     data = request("submit", study="s", fidelity="real", params={"kp": 1}, trial_id="t")
     assert decode_request("submit", data) == {
         "study": "s", "fidelity": "real", "params": {"kp": 1.0}, "repeats": 1, "seed": 0, "priority": 0,
-        "trial_id": "t"}
+        "trial_id": "t", "meta": {}}
+
+
+def test_a_request_without_meta_still_decodes():
+    old = bytes.fromhex(
+        "88a17601a57374756479a173a8666964656c697479a373696da6706172616d7381a27831cb3fe0000000000000"
+        "a77265706561747301a47365656400a87072696f7269747900a8747269616c5f6964a27431")
+    assert decode_request("submit", old)["meta"] == {}
 
 
 @pytest.mark.parametrize("change, message", [
