@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from simreal.workers.gait.actions import CorrectiveActions
 from simreal.workers.gait.cost import StabilityIntegral
 from simreal.workers.gait.feedback import E_INDEX, FeedbackPipeline
 from simreal.workers.gait.fused import fused_angles
@@ -79,7 +80,8 @@ class GaitController:
         phase = self.gait.phase
         fb = self.feedback.update(f.pitch, f.roll, phase)
         self.stability.add(fb.e[self._e_p])
-        targets = self.gait.step(self.dt, self.sequence.command(self.t), self.gains.actions(fb.e))
+        u = self.scenario.limit_actions(self.gains.activations(fb.e))
+        targets = self.gait.step(self.dt, self.sequence.command(self.t), CorrectiveActions.from_array(u))
         if self.trace is not None:
             self.trace.append(self.t, phase, f.pitch, f.roll, fb.dev_pitch, fb.dev_roll,
                               fb.e[E_INDEX["pitch.p"]], fb.e[E_INDEX["roll.p"]], self.gait.velocity[0])

@@ -47,6 +47,10 @@ class Scenario:
     expert_doc: str
     fixed_gains: dict[tuple[str, str], float] = field(default_factory=dict)
     bias: dict[str, float] = field(default_factory=dict)
+    # |u_j| ≤ limit_j per action component (as the robot's feedback gait limits each action): a foot
+    # tilted toe-down beyond ≈ 0.1 rad lifts the heel, and more tilt then tips the robot forward instead
+    # of holding it back (measured: constant ankle_y 0.04 rad straightens the walk, 0.25 rad topples it).
+    action_limits: dict[str, float] = field(default_factory=dict)
     feedback: FeedbackConfig = field(default_factory=FeedbackConfig)
     gait: dict[str, float] = field(default_factory=dict)  # GaitConfig overrides
     sequence: WalkSequence = field(default_factory=WalkSequence)
@@ -102,6 +106,16 @@ class Scenario:
             gains[key] = gains.get(key, 0.0) + par.sign * p[par.name]
         return GainMatrix(gains, self.bias)
 
+    def limit_actions(self, u: np.ndarray) -> np.ndarray:
+        """Clip the activation vector u (ACTION_COMPONENTS order) to the scenario's action limits."""
+        from simreal.workers.gait.feedback import ACTION_INDEX
+
+        u = np.array(u, dtype=float)
+        for name, limit in self.action_limits.items():
+            i = ACTION_INDEX[name]
+            u[i] = min(max(u[i], -limit), limit)
+        return u
+
     def penalty_of(self, params: dict[str, float]) -> float:
         return self.penalty(self.vector(params), self.x_max)
 
@@ -118,12 +132,13 @@ class Scenario:
 
 # ---------------------------------------------------------------- shared settings
 _LATERAL = PlaneConfig(mean_n=10, deadband_p=0.01, d_n=20, deadband_d=0.05)
-_SAGITTAL = PlaneConfig(expected_offset=0.0, mean_n=10, deadband_p=0.01, d_n=20, deadband_d=0.0)
-_FIXED_LATERAL = {("hip_x", "roll.p"): 0.0}
+_SAGITTAL = PlaneConfig(expected_offset=0.0, mean_n=10, deadband_p=0.01, d_n=8, deadband_d=0.0)
+_FIXED_LATERAL = {("hip_x", "roll.p"): 0.3}
+_LIMITS = {"ankle_y": 0.08, "arm_y": 0.4}
 
-ANKLE_TILT_P = Parameter("ankle_tilt.p", 1.0, "ankle_y", "pitch.p",
+ANKLE_TILT_P = Parameter("ankle_tilt.p", 1.5, "ankle_y", "pitch.p",
                          doc="ankle tilt P gain: both feet's angle Y per rad of e_P,pitch")
-ANKLE_TILT_D = Parameter("ankle_tilt.d", 0.2, "ankle_y", "pitch.d",
+ANKLE_TILT_D = Parameter("ankle_tilt.d", 0.3, "ankle_y", "pitch.d",
                          doc="ankle tilt D gain: rad of foot angle Y per rad/s of e_D,pitch")
 ARM_SWING_P = Parameter("arm_swing.p", 4.0, "arm_y", "pitch.p",
                         doc="arm swing P gain: both arms' angle Y per rad of e_P,pitch")
@@ -139,6 +154,7 @@ ANKLE2D = Scenario(
     expert_doc="to be measured",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
+    action_limits=_LIMITS,
 )
 
 ARM_ANKLE4D = Scenario(
@@ -150,6 +166,7 @@ ARM_ANKLE4D = Scenario(
     expert_doc="to be measured",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
+    action_limits=_LIMITS,
 )
 
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in (ANKLE2D, ARM_ANKLE4D)}

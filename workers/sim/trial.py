@@ -56,7 +56,7 @@ def aggregate(scenario: Scenario, params: dict[str, float], walks: list[dict], w
     distances = [w["distance_m"] for w in walks if w["distance_m"] is not None]
     stability = float(np.mean(stabilities))
     mean_distance = float(np.mean(distances)) if distances else None
-    return {
+    out = {
         "cost": stability + nu,
         "costs": [s + nu for s in stabilities],
         "fell": any(falls),
@@ -78,6 +78,9 @@ def aggregate(scenario: Scenario, params: dict[str, float], walks: list[dict], w
                        "distance_m": mean_distance if mean_distance is not None else 0.0,
                        "sim_seconds": float(sum(w["sim_seconds"] for w in walks))},
     }
+    if all("trace" in w for w in walks):  # per-repeat traces for phase plots (trace=True)
+        out["traces"] = [w["trace"] for w in walks]
+    return out
 
 
 class SimTrialRunner:
