@@ -1,0 +1,55 @@
+"""The report's tables as data (rows of strings and numbers), computed from the ledger and the
+evaluation walks; `markdown` renders them. Counts come from the ledger itself, not from result.json, so
+the table of a stopped run (no result yet) is still right."""
+from __future__ import annotations
+
+from typing import Any
+
+from simreal.report.run_data import RunData
+
+
+def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple[str, str]]:
+    """(quantity, value) rows: iterations, trials and falls by fidelity, the recommendation."""
+    counts, falls = run.counts(), run.falls()
+    done = run.done
+    rows = [("study", run.study.name),
+            ("stopped by", str(run.result.get("stopped_by", "— (no result.json: the run did not finish)"))),
+            ("iterations (results told)", str(len(done)))]
+    for fid in ("sim", "real"):
+        per = counts.get(fid, {})
+        states = ", ".join(f"{k} {v}" for k, v in sorted(per.items()) if k != "done")
+        rows.append((f"{fid} trials done", str(per.get("done", 0)) + (f" ({states})" if states else "")))
+    for fid in ("sim", "real"):
+        rows.append((f"falls in {fid} trials", str(falls.get(fid, 0))))
+    n_sim, n_real = counts.get("sim", {}).get("done", 0), counts.get("real", {}).get("done", 0)
+    if n_real:
+        rows.append(("sim trials per real trial", f"{n_sim / n_real:.1f}"))
+    if recommendation is not None:
+        gains = ", ".join(f"{k} = {v:.4g}" for k, v in recommendation["params"].items())
+        rows.append(("recommended", gains))
+        rows.append(("predicted J_real there", f"{recommendation['predicted_cost']:.4g} ± "
+                                                f"{recommendation['predicted_std']:.2g}"))
+    return rows
+
+
+def _ms(block: dict[str, float]) -> str:
+    return f"{block['mean']:.3f} ± {block['std']:.3f}"
+
+
+def evaluation_table(evaluation: dict[str, Any]) -> list[list[str]]:
+    """Header + one row per parameter set: gains, J mean ± std (95% CI), S = J − ν, falls, D̄."""
+    rows = [["gains", "parameters", "J (mean ± std)", "95% CI of the mean", "J − ν (stability)", "falls",
+             "D̄ (rad·s)"]]
+    for name, s in evaluation["sets"].items():
+        sm = s["summary"]
+        params = ", ".join(f"{k} = {v:.4g}" for k, v in s["params"].items())
+        rows.append([name, params, _ms(sm["cost"]), f"± {sm['cost']['ci95']:.3f}", _ms(sm["stability"]),
+                     f"{sm['falls']}/{sm['n']}", _ms(sm["d_bar"])])
+    return rows
+
+
+def improvement_table(evaluation: dict[str, Any]) -> list[list[str]]:
+    rows = [["recommended against", "improvement of J", "with the penalty removed", "beyond both 95% CIs"]]
+    for name, imp in evaluation["improvement"].items():
+        rows.append([name, f"{imp['cost']:.1f} %", f"{imp['stability']:.1f} %", "yes" if imp["significant"] else "no"])
+    return rows
