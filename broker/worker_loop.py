@@ -155,8 +155,11 @@ class _Worker:
         beat.start()
         try:
             while not self.stop.is_set():  # hello until answered
-                if self._call("hello", {"worker": self.name, "fidelity": self.fidelity,
-                                        "host": socket.gethostname()[:256], "pid": os.getpid()}) is not None:
+                hello = self._call("hello", {"worker": self.name, "fidelity": self.fidelity,
+                                             "host": socket.gethostname()[:256], "pid": os.getpid()})
+                if hello is not None:
+                    # at least four heartbeats per lease, so one or two lost ones do not cost the attempt
+                    self.heartbeat = min(self.heartbeat, float(hello.get("lease", self.heartbeat * 4)) / 4)
                     break
                 time.sleep(0.1)
             log.info("worker %s serving %s trials", self.name, self.fidelity)
