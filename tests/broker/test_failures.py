@@ -138,3 +138,12 @@ def test_finished_pages_by_cursor_and_long_polls(cluster):
         late = c.submit("s", "sim", {"x1": 0.99})
         assert [r.trial_id for r in c.finished("s", after=5, wait=10)] == [late]
         assert time.monotonic() - t0 < 5
+
+
+def test_heartbeats_keep_a_trial_longer_than_its_lease_alive(cluster):
+    cluster.start_broker("--lease", "0.8")
+    cluster.worker("--delay", "3")
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        record = c.wait(c.submit("s", "sim", {"x1": 0.5}), timeout=20)
+    assert record.state == "done" and len(record.attempts) == 1 and record.duration > 2.9
