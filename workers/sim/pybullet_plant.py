@@ -187,6 +187,7 @@ class PyBulletPlant:
         self._t = 0.0
         self._wall0 = time.perf_counter()
         self._stopped = False
+        self._init_motors(q0)
         self._apply(JointCommand(q0))
         return self.read()
 
@@ -310,15 +311,21 @@ class PyBulletPlant:
         if not self._stopped:
             self._set_motors(self._targets)
 
-    def _set_motors(self, targets: np.ndarray) -> None:
-        s, c = self.sim, self._client
-        kp = s.position_gain_per_s * s.time_step * s.servo_gain_scale
+    def _init_motors(self, targets: np.ndarray) -> None:
+        """Position motors with the servos' speed limits. maxVelocity is only settable joint by joint
+        and persists through later array calls, which cost ≈ 40 µs instead of ≈ 190 µs per cycle."""
         for i, j in enumerate(self._ids):
-            k = self._stiffness[i]
             p.setJointMotorControl2(self._body, j, p.POSITION_CONTROL, targetPosition=float(targets[i]),
-                                    positionGain=kp * k, velocityGain=s.velocity_gain,
-                                    force=float(self._max_force[i]) if k > 0 else 0.0,
-                                    maxVelocity=float(self._max_speed[i]), physicsClientId=c)
+                                    maxVelocity=float(self._max_speed[i]), physicsClientId=self._client)
+
+    def _set_motors(self, targets: np.ndarray) -> None:
+        s = self.sim
+        kp = s.position_gain_per_s * s.time_step * s.servo_gain_scale
+        k = self._stiffness
+        p.setJointMotorControlArray(self._body, self._ids, p.POSITION_CONTROL, targetPositions=targets.tolist(),
+                                    positionGains=(kp * k).tolist(), velocityGains=[s.velocity_gain] * N_JOINTS,
+                                    forces=np.where(k > 0, self._max_force, 0.0).tolist(),
+                                    physicsClientId=self._client)
 
     def _apply_backlash(self) -> None:
         """Gear play: the motor pulls the joint only once it leaves ±backlash/2 around the target."""
