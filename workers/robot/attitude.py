@@ -18,8 +18,9 @@ Gains: while the robot walks, the trunk's accelerations bias the accelerometer's
 emulated robot: the accelerometer-only pitch is off by −0.02 rad on average over a walk, −0.07 rad in
 some seconds). The correction pulls the estimate towards that bias with rate k_P, so the default is a
 slow k_P = 0.2 /s (5 s): over a 10 s walk the estimate's pitch error stays ≈ −0.02 rad, where k_P = 1
-gave −0.06. The gyro bias is measured while the robot stands still before a trial (`set_bias`), so
-k_I = 0 by default (a k_I loop slow enough not to chase the walking bias would not converge in a trial).
+gave −0.06. k_I = 0 by default: a bias loop slow enough not to chase the walking bias would not
+converge within a trial; the gyro is assumed calibrated at start-up (a residual bias b gives a steady
+tilt error b / k_P, 0.01 rad for b = 0.002 rad/s). `set_bias` takes a calibrated bias.
 """
 from __future__ import annotations
 
@@ -79,10 +80,11 @@ class AttitudeFilter:
         self.bias = np.zeros(3)
         self.initialized = False
 
-    def reset(self, acc: np.ndarray | None = None) -> np.ndarray:
+    def reset(self, acc: np.ndarray | None = None, keep_bias: bool = False) -> np.ndarray:
         """Start from the tilt the accelerometer shows (yaw 0), or upright if acc is None."""
         self.q = tilt_from_gravity(acc) if acc is not None else np.array([1.0, 0.0, 0.0, 0.0])
-        self.bias = np.zeros(3)
+        if not keep_bias:
+            self.bias = np.zeros(3)
         self.initialized = acc is not None
         return self.q.copy()
 

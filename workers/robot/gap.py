@@ -37,7 +37,7 @@ class RealityGap:
     command_latency_cycles: int = 1
     # IMU (applied by the emulation to the CM730's registers)
     gyro_noise_rad_s: float = 0.01
-    gyro_bias_rad_s: float = 0.01
+    gyro_bias_rad_s: float = 0.002  # after the start-up calibration (MPU-class gyro: ≈ 0.1 °/s)
     acc_noise_m_s2: float = 0.15
     # disturbances and start state, as in the simulation's defaults
     push_force_n: tuple[float, float] = (1.0, 3.0)

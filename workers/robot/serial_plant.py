@@ -82,7 +82,7 @@ class SerialPlant:
         imu_timeout_s: float = 0.1,
         max_bad_cycles: int = 5,
         ramp_s: float = 0.5,
-        settle_s: float = 1.0,
+        settle_s: float = 0.5,
         crouch_s: float = 1.0,
         interrupt: threading.Event | None = None,
         record_cycles: bool = False,
@@ -120,8 +120,10 @@ class SerialPlant:
     # --- the Plant interface ----------------------------------------------------------------------
 
     def reset(self) -> SensorState:
-        """Power the servos, take over from where the robot stands, ramp to the start pose, stand still
-        for `settle_s` (the attitude filter settles and the gyro bias is measured), start the trial clock."""
+        """Power the servos, take over from where the robot stands, ramp to the start pose, stand for
+        `settle_s`, start the trial clock. The attitude filter starts from the accelerometer's tilt in
+        the first reading, while the robot is still held, and runs through the ramp: the accelerometer
+        of a robot that is moving onto its feet is no reference (measured: 0.04–0.2 rad off)."""
         self.stopped = False
         self.safe_state_reached = False
         try:
@@ -146,14 +148,9 @@ class SerialPlant:
             self._cycle()
             s = k / ramp
             self.write(JointCommand((1 - s) * present + s * self.start_pose, np.ones(N_JOINTS)))
-        gyros = []
         for _ in range(max(1, round(self.settle_s / CONTROL_DT))):
-            reading = self._cycle()
-            if reading.imu_block is not None:
-                gyros.append(self.driver.map.gyro_from_block(reading.imu_block))
+            self._cycle()
             self.write(JointCommand(self.start_pose, np.ones(N_JOINTS)))
-        if gyros:  # the robot stands still: the mean gyro is its bias
-            self.filter.set_bias(np.mean(gyros, axis=0))
         self._t0 = self._next
         return self.read()
 
