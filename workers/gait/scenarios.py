@@ -11,6 +11,22 @@ Scenarios (the paper's two, "Scenarios"):
 - `arm_ankle4d`: x = (arm_swing.p, arm_swing.d, ankle_tilt.p, ankle_tilt.d) → additionally
   arm_y ← K_P e_P,pitch + K_D e_D,pitch
 Both study the sagittal plane: J = ∫|e_P,pitch| dt + ν(x).
+
+How the studies were made meaningful (REFERENCE.md §8's known difficulty; figures measured with
+`python -m simreal.workers.sim.landscape`, full 10 s walks at the gait's default 0.4 m/s, 3 repeats):
+- A systematic error to correct: the open-loop walk leans forward (mean fused pitch ≈ 0.035 rad) while
+  the expected pitch is upright (0), so zero gains walk but accumulate S ≈ 31; a constant 0.04 rad
+  of ankle tilt alone straightens the walk, so a gain that holds it there without oscillating wins.
+- D from the filtered signal: the slope of an 8-sample (80 ms) line of best fit over the mean-filtered
+  deviation. A longer window (20 samples) lags the ≈ 1.2 Hz trunk oscillation so much that every D
+  made things worse; with 8 samples D damps what P excites: P = 0.5 alone falls 3/3, P = 0.5 with
+  D = 0.1 is the best grid point (18.7, 40% below zero gains).
+- Ankle tilt limited to ±0.08 rad: beyond ≈ 0.1 rad toe-down the heel lifts and more tilt tips the
+  robot forward (a runaway, not an oscillation); the limit keeps large gains dangerous (P = 1.5 with
+  D = 0 falls 3/3) but lets D-damped gains work.
+- The lateral plane is held by a fixed hip-roll P gain of 0.3 (roll std 0.042 → 0.037 rad, fewer
+  lateral falls at large sagittal gains); it is not studied.
+- Deadband r_P = 0.01 rad: the 0.004 rad sensor noise and its 0.003 rad bias stay inside it.
 """
 from __future__ import annotations
 
@@ -136,13 +152,18 @@ _SAGITTAL = PlaneConfig(expected_offset=0.0, mean_n=10, deadband_p=0.01, d_n=8, 
 _FIXED_LATERAL = {("hip_x", "roll.p"): 0.3}
 _LIMITS = {"ankle_y": 0.08, "arm_y": 0.4}
 
+_EXPERT_DOC = ("Tuned by hand the way a person tunes a robot, one walk per setting and one gain at a "
+               "time: P first, doubled from 0.1 until the walk fell, then two doublings back from the first "
+               "fall as a safety margin; then D doubled from 0.025 at that P while each doubling improved "
+               "the cost by at least 10%, keeping the best value seen.")
+
 ANKLE_TILT_P = Parameter("ankle_tilt.p", 1.5, "ankle_y", "pitch.p",
                          doc="ankle tilt P gain: both feet's angle Y per rad of e_P,pitch")
 ANKLE_TILT_D = Parameter("ankle_tilt.d", 0.3, "ankle_y", "pitch.d",
                          doc="ankle tilt D gain: rad of foot angle Y per rad/s of e_D,pitch")
-ARM_SWING_P = Parameter("arm_swing.p", 4.0, "arm_y", "pitch.p",
+ARM_SWING_P = Parameter("arm_swing.p", 3.0, "arm_y", "pitch.p",
                         doc="arm swing P gain: both arms' angle Y per rad of e_P,pitch")
-ARM_SWING_D = Parameter("arm_swing.d", 0.8, "arm_y", "pitch.d",
+ARM_SWING_D = Parameter("arm_swing.d", 0.6, "arm_y", "pitch.d",
                         doc="arm swing D gain: rad of arm angle Y per rad/s of e_D,pitch")
 
 ANKLE2D = Scenario(
@@ -150,8 +171,10 @@ ANKLE2D = Scenario(
     description="P and D gains of the ankle-tilt corrective action (sagittal), lateral plane held by fixed gains",
     parameters=(ANKLE_TILT_P, ANKLE_TILT_D),
     plane="pitch",
-    expert={"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0},
-    expert_doc="to be measured",
+    expert={"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.05},
+    expert_doc=_EXPERT_DOC + " Measured (seed 0): P 0 → 34.7, 0.1 → 36.3, 0.2 → 42.9, 0.4 → 37.8, "
+    "0.8 fell; at P 0.2: D 0.025 → 27.2, 0.05 → 25.5 (< 10% better: stop). Over 5 repeats (seed 1) the "
+    "expert costs 23.6, zero gains 31.7, the grid's best (0.5, 0.1) 19.5.",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,
@@ -162,8 +185,10 @@ ARM_ANKLE4D = Scenario(
     description="P and D gains of the arm-swing and ankle-tilt corrective actions (sagittal)",
     parameters=(ARM_SWING_P, ARM_SWING_D, ANKLE_TILT_P, ANKLE_TILT_D),
     plane="pitch",
-    expert={"arm_swing.p": 1.0, "arm_swing.d": 0.0, "ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0},
-    expert_doc="to be measured",
+    expert={"arm_swing.p": 0.1, "arm_swing.d": 0.0, "ankle_tilt.p": 0.2, "ankle_tilt.d": 0.05},
+    expert_doc=_EXPERT_DOC + " Ankle gains from ankle2d's expert; then at them (seed 0): arm P 0 → 25.4, "
+    "0.1 → 25.4 (< 10%: stop, keep 0.1); arm D 0.025 → 26.0 (worse: keep 0). Measured arm gains "
+    "barely help in this model (at the ankle optimum arm P 1.5 → 20.7 vs 19.1 without, arm P 3 falls).",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,

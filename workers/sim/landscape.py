@@ -37,7 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="ankle2d")
     ap.add_argument("--grid", action="append", default=[], metavar="NAME=V1,V2,...")
-    ap.add_argument("--base", choices=("zero", "expert"), default="zero")
+    ap.add_argument("--base", default="zero",
+                    help="values of the parameters without a --grid: zero, expert, or NAME=V,NAME=V")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--jobs", type=int, default=2)
@@ -50,7 +51,10 @@ def main(argv: list[str] | None = None) -> int:
         if name not in scenario.names:
             ap.error(f"--grid {name!r}: not a parameter of {scenario.name} ({', '.join(scenario.names)})")
         grid[name] = [float(v) for v in values.split(",")]
-    base = scenario.zero() if args.base == "zero" else dict(scenario.expert)
+    if args.base in ("zero", "expert"):
+        base = scenario.zero() if args.base == "zero" else dict(scenario.expert)
+    else:
+        base = {**scenario.zero(), **{k: float(v) for k, v in (a.split("=") for a in args.base.split(","))}}
     with SimTrialRunner(args.jobs) as runner:
         rows = measure_grid(scenario, grid or {scenario.names[0]: [0.0]}, args.repeats, args.seed, runner, base)
         zero = runner.run(scenario, scenario.zero(), repeats=args.repeats, seed=args.seed)
