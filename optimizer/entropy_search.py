@@ -30,6 +30,14 @@ from .representers import log_expected_improvement, sample_representers
 _CHUNK = 256
 
 
+def _psd(sigma: np.ndarray, rel_floor: float = 1e-9) -> np.ndarray:
+    """Σ with eigenvalues clipped at rel_floor·λ_max: representers bunch up near the minimum (EI puts
+    them there), making Σ_Z singular to rounding (correlations 1 − 1e-10 measured on Forrester)."""
+    lam, v = np.linalg.eigh(0.5 * (sigma + sigma.T))
+    lam = np.maximum(lam, rel_floor * max(lam[-1], 1e-300))
+    return (v * lam) @ v.T
+
+
 class EntropySearch:
     """p_min on representers for one posterior, and ΔH for batches of candidates of either fidelity."""
 
@@ -48,7 +56,7 @@ class EntropySearch:
         t0 = time.perf_counter()
         self.z, self.log_u = sample_representers(log_u, dim, n_representers, rng)
         self.mu_z, self.sigma_z, self.v_z = posterior.joint(self.z, 1.0)
-        self.sigma_z += 1e-10 * np.trace(self.sigma_z) / len(self.z) * np.eye(len(self.z))
+        self.sigma_z = _psd(self.sigma_z)
         t1 = time.perf_counter()
         self.pmin: PMin = joint_min(self.mu_z, self.sigma_z)
         self.timings = {"representers": t1 - t0, "ep": time.perf_counter() - t1}

@@ -27,6 +27,7 @@ from scipy.special import erfcx, log_ndtr
 
 _SQRT2 = np.sqrt(2.0)
 LOG_P_IMPOSSIBLE = -500.0
+_TAU_MAX_REL = 1e8
 
 
 @dataclass
@@ -79,6 +80,14 @@ def _mills(z: np.ndarray) -> np.ndarray:
 
 def joint_min(mu: np.ndarray, sigma: np.ndarray, max_sweeps: int = 50, tol: float = 1e-4,
               damping: float = 0.5, with_hessian: bool = False) -> PMin:
+    """EP approximation of p_min for f ~ N(mu, sigma); see _joint_min. Floating-point exceptions of
+    degenerate runs (representers almost identical) are contained: such runs end with log p = −500."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore", under="ignore"):
+        return _joint_min(mu, sigma, max_sweeps, tol, damping, with_hessian)
+
+
+def _joint_min(mu: np.ndarray, sigma: np.ndarray, max_sweeps: int, tol: float, damping: float,
+               with_hessian: bool) -> PMin:
     """EP approximation of p_min for f ~ N(mu, sigma); all N orthant problems at once.
 
     A run k stops when its p_k = Z_k / Σ Z changes by less than `tol` between sweeps (runs with
@@ -99,6 +108,8 @@ def joint_min(mu: np.ndarray, sigma: np.ndarray, max_sweeps: int = 50, tol: floa
     s_ok = sigma[o, kk[:, None]]
     s = s_oo - s_ok[:, :, None] - s_ok[:, None, :] + sigma[kk, kk][:, None, None]
     s = 0.5 * (s + s.transpose(0, 2, 1))
+    s_diag = np.maximum(np.diagonal(s, axis1=1, axis2=2), 1e-300)
+    tau_max = _TAU_MAX_REL / s_diag  # a site may shrink u_j's variance by at most this factor
     eye = np.eye(n - 1)
     tau = np.zeros((n, n - 1))
     nu = np.zeros((n, n - 1))
@@ -119,12 +130,15 @@ def joint_min(mu: np.ndarray, sigma: np.ndarray, max_sweeps: int = 50, tol: floa
         p_old = p
         if sweeps > max_sweeps:
             break
+        ok = np.isfinite(t_new) & np.isfinite(n_new)  # a run that blew up keeps its last good sites
+        t_new = np.where(ok, np.minimum(t_new, tau_max[a]), tau[a])
+        n_new = np.where(ok, n_new, nu[a])
         tau[a] += damping * (t_new - tau[a])
         nu[a] += damping * (n_new - nu[a])
         active &= ~done
         if not active.any():
             break
-    bad = ~np.isfinite(log_z)
+    bad = ~np.isfinite(log_z) | ~np.all(np.isfinite(g_u), axis=1)
     log_z = np.where(bad, LOG_P_IMPOSSIBLE, np.maximum(log_z, LOG_P_IMPOSSIBLE))
     g_u = np.where(bad[:, None], 0.0, g_u)
     hess_u = np.where(bad[:, None, None], 0.0, hess_u)
@@ -169,7 +183,10 @@ def _q_moments(s: np.ndarray, m: np.ndarray, tau: np.ndarray, nu: np.ndarray, ey
     """EP's q(u) from the sites: √τ, chol(B), mean m_q and marginal variances diag Σ_q (batched)."""
     sq = np.sqrt(tau)
     b = eye + sq[:, :, None] * s * sq[:, None, :]
-    lb = np.linalg.cholesky(b)
+    try:
+        lb = np.linalg.cholesky(b)
+    except np.linalg.LinAlgError:  # rounding in a nearly singular S with large sites: B ≥ I in exact math
+        lb = np.linalg.cholesky(b + 1e-6 * np.trace(b, axis1=1, axis2=2)[:, None, None] / len(eye) * eye)
     # Σ_q = S − W ᵀW with W = L_B⁻¹ T^½ S
     w = solve_triangular(lb, sq[:, :, None] * s, lower=True, check_finite=False)  # batched
     var_q = np.maximum(np.diagonal(s, axis1=1, axis2=2) - (w * w).sum(1), 1e-300)

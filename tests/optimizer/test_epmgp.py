@@ -93,3 +93,23 @@ def test_impossible_representer_gets_floor_log_probability():
     assert r.logp[2] < -50
     assert np.isfinite(r.logp).all()
     assert np.exp(r.logp[:2]).sum() == pytest.approx(1.0, abs=1e-9)
+
+
+def test_bunched_representers_stay_finite_and_accurate():
+    """Representers piled up at the minimum (as EI puts them late in a run): Σ singular to rounding."""
+    from simreal.optimizer.entropy_search import _psd
+
+    rng = np.random.default_rng(7)
+    x = np.concatenate([0.757 + 1e-4 * rng.standard_normal(30), rng.uniform(size=20)])
+    sigma = 0.02 * (1 + (x[:, None] - x[None, :]) ** 2 / (2 * 2.0 * 0.12**2)) ** -2.0
+    mu = -6.0 + 40.0 * (x - 0.757) ** 2
+    sigma = _psd(sigma - 1e-12 * np.eye(50))  # the slightly indefinite Σ a posterior delivers
+    r = joint_min(mu, sigma)  # no floating-point warnings (pytest turns them into errors)
+    assert np.all(np.isfinite(r.logp)) and np.all(np.isfinite(r.dlogp_dmu))
+    p = np.exp(r.logp)
+    assert p.sum() == pytest.approx(1.0)
+    mc = monte_carlo_pmin(mu, sigma, 200_000, np.random.default_rng(8))
+    # EP on nearly collinear constraints is less exact than on a typical posterior (measured max
+    # |Δp| = 0.069 here vs <= 0.01 in the test above) but keeps the order of the likely minimizers
+    np.testing.assert_array_equal(np.argsort(-p)[:3], np.argsort(-mc)[:3])
+    assert np.max(np.abs(p - mc)) <= 0.1
