@@ -17,6 +17,7 @@ pure function of the formula so that tests can check one against the other.
 """
 from __future__ import annotations
 
+import math
 from collections import deque
 
 import numpy as np
@@ -28,6 +29,9 @@ def smooth_deadband(x: np.ndarray | float, r: float) -> np.ndarray | float:
         raise ValueError(f"deadband radius must be ≥ 0, got {r}")
     if r == 0:
         return x
+    if isinstance(x, float):  # the per-cycle scalar path, without numpy's overhead
+        ax = abs(x)
+        return x - math.copysign(r, x) if ax >= 2 * r else math.copysign(x * x / (4 * r), x)
     xa = np.asarray(x, dtype=float)
     ax = np.abs(xa)
     y = np.where(ax >= 2 * r, xa - np.sign(xa) * r, np.sign(xa) * xa * xa / (4 * r))
@@ -90,13 +94,18 @@ class LineOfBestFitDerivative:
         self.n, self.dt = n, dt
         self.weights = None if weights is None else np.asarray(weights, dtype=float)
         self._buf: deque[float] = deque(maxlen=n)
+        # slope = Σ c_k x_k with c_k = w_k (t_k − t̄) / Σ w (t − t̄)² (the x̄ term vanishes because
+        # Σ w_k (t_k − t̄) = 0): one coefficient vector per fill level, computed once
+        self._coef = [[0.0] * m if m < 2 else
+                      [float(line_of_best_fit_slope(np.eye(m)[k], dt, self.weights)) for k in range(m)]
+                      for m in range(n + 1)]
 
     def reset(self) -> None:
         self._buf.clear()
 
     def update(self, x: float) -> float:
         self._buf.append(float(x))
-        return line_of_best_fit_slope(np.fromiter(self._buf, float), self.dt, self.weights)
+        return math.fsum(c * v for c, v in zip(self._coef[len(self._buf)], self._buf))
 
 
 class ExpIntegrator:

@@ -13,6 +13,7 @@ any leading shape: q has shape (..., 4), the results have shape (...).
 """
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -40,8 +41,24 @@ def _out(value: np.ndarray) -> np.ndarray | float:
     return float(value) if np.ndim(value) == 0 else value
 
 
+def _fused_scalar(q) -> FusedAngles:
+    """One quaternion with math instead of numpy (the controller calls this every cycle)."""
+    w, x, y, z = (float(v) for v in q)
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if n < 1e-9:
+        raise ValueError("zero quaternion has no orientation")
+    w, x, y, z = w / n, x / n, y / n, z / n
+    pitch = math.asin(min(1.0, max(-1.0, 2.0 * (w * y - x * z))))
+    roll = math.asin(min(1.0, max(-1.0, 2.0 * (w * x + y * z))))
+    yaw = 2.0 * math.atan2(z, w)
+    yaw = yaw - 2 * math.pi if yaw > math.pi else yaw + 2 * math.pi if yaw <= -math.pi else yaw
+    return FusedAngles(pitch, roll, yaw, (w * w - x * x - y * y + z * z) >= 0.0)
+
+
 def fused_angles(q: np.ndarray) -> FusedAngles:
     """Fused pitch, roll, yaw and hemisphere of q = (w, x, y, z) (shape (..., 4))."""
+    if np.shape(q) == (4,):
+        return _fused_scalar(q)
     w, x, y, z = _components(q)
     pitch = np.arcsin(np.clip(2.0 * (w * y - x * z), -1.0, 1.0))
     roll = np.arcsin(np.clip(2.0 * (w * x + y * z), -1.0, 1.0))

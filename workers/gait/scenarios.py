@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from simreal.workers.gait.cost import PAPER_PENALTY, FallCost, FallThresholds, Penalty
-from simreal.workers.gait.feedback import FeedbackConfig, GainMatrix, PlaneConfig
+from simreal.workers.gait.feedback import ACTION_INDEX, FeedbackConfig, GainMatrix, PlaneConfig
 from simreal.workers.gait.open_loop import GaitConfig
 from simreal.workers.gait.sequence import WalkSequence
 
@@ -73,6 +73,17 @@ class Scenario:
     fall: FallThresholds = field(default_factory=FallThresholds)
     fall_cost: FallCost = field(default_factory=FallCost)
     penalty: Penalty = PAPER_PENALTY
+
+    def __post_init__(self) -> None:
+        if self.plane not in ("pitch", "roll"):
+            raise ValueError(f"scenario {self.name!r}: plane must be 'pitch' or 'roll', got {self.plane!r}")
+        for name, limit in self.action_limits.items():
+            if name not in ACTION_INDEX or not limit > 0:
+                raise ValueError(f"scenario {self.name!r}: bad action limit {name}={limit}")
+        GainMatrix(dict(self.fixed_gains), dict(self.bias))  # unknown action or term names raise here
+        GainMatrix({(p.action, p.term): 0.0 for p in self.parameters})
+        if set(self.expert) != set(self.names):
+            raise ValueError(f"scenario {self.name!r}: expert gains must name exactly {', '.join(self.names)}")
 
     # ---------------------------------------------------------------- parameters
     @property
@@ -124,8 +135,6 @@ class Scenario:
 
     def limit_actions(self, u: np.ndarray) -> np.ndarray:
         """Clip the activation vector u (ACTION_COMPONENTS order) to the scenario's action limits."""
-        from simreal.workers.gait.feedback import ACTION_INDEX
-
         u = np.array(u, dtype=float)
         for name, limit in self.action_limits.items():
             i = ACTION_INDEX[name]
