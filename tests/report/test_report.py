@@ -1,0 +1,184 @@
+"""The report built from the ledgers of short runs of the real system (`simreal run` in a subprocess:
+broker, workers, fake robot and optimizer over Zenoh on loopback), checked against the ledger itself."""
+from __future__ import annotations
+
+import json
+import socket
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from simreal.cli.main import main as simreal_main
+
+pytestmark = pytest.mark.slow
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+GAIT_STUDY = """
+name = "ankle2d_ci"
+description = "ankle2d with a 2 s walk and a small budget (report tests)"
+[task]
+kind = "gait"
+scenario = "ankle2d"
+sequence = { on_spot_s = 1.0, forward_s = 1.0 }
+[parameters]
+"ankle_tilt.p" = [0.0, 1.5]
+"ankle_tilt.d" = [0.0, 0.3]
+[fidelities.sim]
+repeats = 1
+[fidelities.real]
+cost = 11.0
+[model]
+mean_sim = 5.0
+mean_error = 0.0
+sigma_sim = 3.0
+sigma_error = 1.0
+noise_sim = 0.3
+noise_error = 0.3
+[termination]
+min_iterations = 4
+max_iterations = 9
+[safety]
+max_fall_probability = 1.0
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _run(out: Path, *args: str) -> None:
+    cmd = [sys.executable, "-m", "simreal.cli.main", "run", *args, "--out", str(out), "--no-display", "--no-report",
+           "--port", str(_free_port())]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=400)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+
+@pytest.fixture(scope="module")
+def gait_run(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("gait")
+    study = base / "ankle_ci.toml"
+    study.write_text(GAIT_STUDY)
+    out = base / "run"
+    _run(out, str(study), "--sim-workers", "1")
+    return out
+
+
+@pytest.fixture(scope="module")
+def function_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("forrester") / "run"
+    _run(out, "forrester", "--set", "termination.max_iterations=8", "--set", "termination.min_iterations=4",
+         "--function-delay", "0.05", "0.2")
+    return out
+
+
+def _ledger_counts(run_dir: Path) -> dict:
+    db = sqlite3.connect(f"file:{run_dir / 'ledger.sqlite'}?mode=ro", uri=True)
+    try:
+        rows = db.execute("SELECT fidelity, state, fell FROM trials").fetchall()
+    finally:
+        db.close()
+    out = {"done": {"sim": 0, "real": 0}, "falls": {"sim": 0, "real": 0}}
+    for fidelity, state, fell in rows:
+        if state == "done":
+            out["done"][fidelity] += 1
+            out["falls"][fidelity] += int(bool(fell))
+    return out
+
+
+def _run_table(report: str) -> dict[str, str]:
+    rows = {}
+    for line in report.split("## Run", 1)[1].split("##", 1)[0].splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0]:
+            rows[cells[0]] = cells[1]
+    return rows
+
+
+def _figures(report: str, run_dir: Path) -> list[Path]:
+    import re
+
+    return [run_dir / m for m in re.findall(r"^!\[.*\]\((figures/[^)]+\.png)\)$", report, re.M)]
+
+
+def _assert_pngs(paths: list[Path]) -> None:
+    assert paths
+    for p in paths:
+        data = p.read_bytes()
+        assert data[:8] == PNG_MAGIC, p
+        width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+        assert data[12:16] == b"IHDR" and width > 100 and height > 100, p
+
+
+def _assert_counts_match(report: str, run_dir: Path) -> None:
+    counts, table = _ledger_counts(run_dir), _run_table(report)
+    for fid in ("sim", "real"):
+        assert table[f"{fid} trials done"].split()[0] == str(counts["done"][fid])
+        assert table[f"falls in {fid} trials"] == str(counts["falls"][fid])
+    assert table["iterations (results told)"] == str(counts["done"]["sim"] + counts["done"]["real"])
+
+
+def test_gait_report_figures_counts_and_improvements(gait_run: Path) -> None:
+    assert simreal_main(["report", str(gait_run), "--walks", "3"]) == 0
+    report = (gait_run / "report.md").read_text()
+    figures = _figures(report, gait_run)
+    names = {p.name for p in figures}
+    assert {"posterior.png", "entropy.png", "costs.png", "recommendation.png", "phase.png", "d_bar.png"} <= names
+    _assert_pngs(figures)
+    _assert_counts_match(report, gait_run)
+
+    # the improvement figures in the report are the ones the recorded walks give
+    ev = json.loads((gait_run / "evaluation.json").read_text())
+    assert ev["walks"] == 3 and set(ev["sets"]) == {"recommended", "expert", "zero"}
+    result = json.loads((gait_run / "result.json").read_text())
+    assert ev["sets"]["recommended"]["params"] == pytest.approx(result["recommendation"]["params"])
+    rec = ev["sets"]["recommended"]["walks"]
+    assert [w["seed"] for w in rec] == [w["seed"] for w in ev["sets"]["expert"]["walks"]]  # common seeds
+    for ref in ("expert", "zero"):
+        walks = ev["sets"][ref]["walks"]
+        j_rec, j_ref = np.mean([w["cost"] for w in rec]), np.mean([w["cost"] for w in walks])
+        s_rec = np.mean([w["cost"] - w["penalty"] for w in rec])
+        s_ref = np.mean([w["cost"] - w["penalty"] for w in walks])
+        expected_j, expected_s = 100 * (1 - j_rec / j_ref), 100 * (1 - s_rec / s_ref)
+        assert ev["improvement"][ref]["cost"] == pytest.approx(expected_j)
+        assert ev["improvement"][ref]["stability"] == pytest.approx(expected_s)
+        assert f"| {ref} | {expected_j:.1f} % | {expected_s:.1f} % |" in report
+        std = np.std([w["cost"] for w in walks], ddof=1)
+        assert f"{j_ref:.3f} ± {std:.3f}" in report
+
+    # a second report reuses the walks: evaluation.json is not rewritten
+    stamp = (gait_run / "evaluation.json").stat().st_mtime_ns
+    assert simreal_main(["report", str(gait_run), "--walks", "3"]) == 0
+    assert (gait_run / "evaluation.json").stat().st_mtime_ns == stamp
+    # --no-walks: the report without the evaluation section
+    assert simreal_main(["report", str(gait_run), "--no-walks"]) == 0
+    quick = (gait_run / "report.md").read_text()
+    assert "Skipped (`--no-walks`)" in quick and "phase.png" not in quick
+
+
+def test_function_report_degrades_to_1d(function_run: Path) -> None:
+    assert simreal_main(["report", str(function_run)]) == 0
+    report = (function_run / "report.md").read_text()
+    figures = _figures(report, function_run)
+    _assert_pngs(figures)
+    assert "phase.png" not in report and not (function_run / "evaluation.json").exists()
+    assert "f_real at the recommendation" in report
+    _assert_counts_match(report, function_run)
+
+
+def test_bad_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:
+    assert simreal_main(["report", str(tmp_path / "nowhere")]) == 2
+    assert "is not a folder" in capsys.readouterr().err
+    (tmp_path / "study.toml").write_text("name = 'x'\n")
+    assert simreal_main(["report", str(tmp_path)]) == 2
+    assert "no ledger.sqlite" in capsys.readouterr().err
+    (tmp_path / "ledger.sqlite").write_bytes(b"not a database at all, just bytes" * 10)
+    (tmp_path / "study.toml").write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text())
+    assert simreal_main(["report", str(tmp_path)]) == 2
+    assert "cannot read the ledger" in capsys.readouterr().err
+    assert (tmp_path / "ledger.sqlite").read_bytes().startswith(b"not a database")  # nothing lost
