@@ -51,3 +51,21 @@ def test_bad_parameters_fail_clearly_before_any_simulation():
         run_sim_trial("ankle2d", {"ankle_tilt.p": float("nan"), "ankle_tilt.d": 0.0})
     with pytest.raises(ValueError, match="unknown scenario"):
         run_sim_trial("ankle9d", PARAMS)
+
+
+def test_cancelling_a_trial_stops_its_repeats_and_the_runner_serves_the_next():
+    import threading
+
+    cancel = threading.Event()
+    with SimTrialRunner(jobs=2) as pool:
+        seen = []
+
+        def progress(done: int, total: int) -> None:
+            seen.append(done)
+            cancel.set()  # the broker no longer wants it after the first repeat
+
+        with pytest.raises(RuntimeError, match="cancelled"):
+            pool.run(SHORT, PARAMS, repeats=6, seed=3, progress=progress, cancelled=cancel)
+        assert seen and seen[-1] < 6
+        again = pool.run(SHORT, PARAMS, repeats=2, seed=11)  # a fresh pool after the cancellation
+    assert again["costs"] == run_sim_trial(SHORT, PARAMS, repeats=2, seed=11)["costs"]

@@ -86,10 +86,11 @@ def aggregate(scenario: Scenario, params: dict[str, float], walks: list[dict], w
 class SimTrialRunner:
     """Runs sim trials; with jobs > 1 over a pool of spawn-started processes kept across trials."""
 
-    def __init__(self, jobs: int = 1) -> None:
+    def __init__(self, jobs: int = 1, repeat_timeout: float = 600.0) -> None:
         if jobs < 1:
             raise ValueError(f"jobs must be ≥ 1, got {jobs}")
         self.jobs = jobs
+        self.repeat_timeout = repeat_timeout  # s without any repeat finishing: a pool process is stuck or dead
         self._pool = None
         self._lock = threading.Lock()
 
@@ -125,18 +126,29 @@ class SimTrialRunner:
                 pool = self._get_pool()
                 pending = {k: pool.apply_async(_run_repeat, (sc, params, s, sim_config, False, trace))
                            for k, s in enumerate(seeds)}
-                done = 0
+                done, last = 0, time.monotonic()
                 while pending:
                     if cancelled is not None and cancelled.is_set():
-                        raise RuntimeError("cancelled")  # running repeats finish in the pool, unused
+                        self._terminate()  # stop the repeats still running: nobody wants them
+                        raise RuntimeError("cancelled")
+                    if time.monotonic() - last > self.repeat_timeout:
+                        self._terminate()
+                        raise RuntimeError(f"no repeat finished within {self.repeat_timeout:.0f} s "
+                                           "(a simulation process hung or died); the pool was restarted")
                     for k in [k for k, r in pending.items() if r.ready()]:
                         walks[k] = pending.pop(k).get()  # re-raises a repeat's exception here
-                        done += 1
+                        done, last = done + 1, time.monotonic()
                         if progress is not None:
                             progress(done, len(seeds))
                     if pending:
                         next(iter(pending.values())).wait(0.05)
         return aggregate(sc, params, walks, time.perf_counter() - t0)
+
+    def _terminate(self) -> None:
+        if self._pool is not None:
+            self._pool.terminate()
+            self._pool.join()
+            self._pool = None
 
     def close(self) -> None:
         if self._pool is not None:
