@@ -15,6 +15,12 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear;
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
+
+The entropy stopping rule (filtered E[ΔH] below a threshold) is fed only with *free* decisions — the
+asks of step 3, where MF-ES chose between the fidelities as in the paper's sequential loop. A forced sim
+ask of step 4 reports the best a simulation can still tell, which goes to zero once J_sim is known while
+a real trial may still be informative; counting it would stop the study before the robot has explored.
+Without a real fidelity every ask is free.
 """
 from __future__ import annotations
 
@@ -29,6 +35,7 @@ from typing import Any, Callable
 import numpy as np
 
 from simreal.optimizer.api import MultiFidelityEntropySearch, NoFeasiblePoint, Suggestion
+from simreal.optimizer.termination import EntropyTermination
 from simreal.studies import Study
 
 log = logging.getLogger("simreal.optimizer.daemon")
@@ -100,6 +107,8 @@ class OptimizerDaemon:
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
+        t = self.study.termination
+        self.stopping = EntropyTermination(t.threshold, t.velocity, t.min_iterations, t.max_iterations)
 
     # ------------------------------------------------------------------ rebuild from the ledger
     def rebuild(self) -> None:
@@ -108,8 +117,8 @@ class OptimizerDaemon:
         records = self.client.trials(study=self.study.name)
         for record in sorted(records, key=lambda r: r.created):  # decisions in the order they were made
             meta = getattr(record, "meta", None) or {}
-            if "delta_h" in meta:
-                self.opt.termination.update(float(meta["delta_h"]))
+            if meta.get("free") and "delta_h" in meta:
+                self.stopping.update(float(meta["delta_h"]))
             self._count_submission(record.fidelity)
         for record in sorted(records, key=lambda r: (r.state not in PENDING_STATES, r.finish_seq)):
             x = self._x(record.params)
@@ -142,10 +151,8 @@ class OptimizerDaemon:
         if record.trial_id in self._told_ids:
             return
         self._told_ids.add(record.trial_id)
-        if record.trial_id in self._pending:
-            del self._pending[record.trial_id]
-            self.opt.forget_pending(x, record.fidelity)
-        self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))
+        self._pending.pop(record.trial_id, None)
+        self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))  # drops its pending point
         self._falls[record.fidelity] += int(bool(record.fell))
         self._told_times.append(time.monotonic())
         self._recommendation = None
@@ -188,17 +195,21 @@ class OptimizerDaemon:
         told = len(self.opt.told)
         if told >= self.study.termination.max_iterations:
             return "max_iterations"
-        if self.opt.should_stop():
+        if self.stopping.should_stop(told):
             return "entropy"
         if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:
             return "budget"
         return None
 
-    def _submit(self, s: Suggestion, fidelity: str) -> str:
+    def _free(self) -> bool:
+        """Is an ask a free choice between the fidelities (see the module docstring)?"""
+        return not self.study.fidelities["real"].enabled
+
+    def _submit(self, s: Suggestion, fidelity: str, free: bool) -> str:
         params = {name: float(v) for name, v in zip(self.study.param_names, s.x)}
+        filtered = self.stopping.update(float(s.gain)) if free else None
         meta = {"delta_h": float(s.gain), "gain_per_cost": float(s.gain_per_cost), "entropy": float(s.entropy),
-                "gains": {k: float(v) for k, v in s.gains.items()},
-                "filtered": float(self.opt.termination.filtered[-1]) if self.opt.termination.filtered else None,
+                "gains": {k: float(v) for k, v in s.gains.items()}, "free": free, "filtered": filtered,
                 "told": len(self.opt.told)}
         repeats = self.study.fidelities[fidelity].repeats
         trial_seed = (self.seed * 1_000_003 + self._submitted) % 2**31
@@ -232,7 +243,7 @@ class OptimizerDaemon:
         for _ in range(max(0, free_sim)):
             if not self._budget_left("sim"):
                 break
-            self._submit(self.opt.ask(fidelity="sim"), "sim")
+            self._submit(self.opt.ask(fidelity="sim"), "sim", free=self._free())
 
     def _offer_robot(self, sim_slot_free: bool) -> None:
         sim_ok = self._budget_left("sim")
@@ -243,9 +254,9 @@ class OptimizerDaemon:
             self._robot_waiting = "every real candidate is predicted to fall"
             return
         if s.fidelity == "real":
-            self._submit(s, "real")
+            self._submit(s, "real", free=True)
         elif sim_slot_free:
-            self._submit(s, "sim")  # the best use of the moment is a simulation, and a slot is free
+            self._submit(s, "sim", free=True)  # the best use of the moment is a simulation, and a slot is free
             self._robot_waiting = "ΔH_real/w_real below the best sim's"
         else:
             self._withdraw(s)
@@ -259,7 +270,7 @@ class OptimizerDaemon:
         for record in self.client.trials(study=self.study.name):
             per = counts.setdefault(record.fidelity, {})
             per[record.state] = per.get(record.state, 0) + 1
-        term = self.opt.termination
+        term = self.stopping
         return Snapshot(
             study=self.study.name, counts=counts,
             workers=[w for w in workers if w.get("alive")], told=len(self.opt.told), falls=dict(self._falls),
@@ -281,7 +292,7 @@ class OptimizerDaemon:
     def _estimate_remaining(self) -> float | None:
         """Seconds left: iterations to the entropy threshold (log-linear trend of the filtered value, capped
         by the iteration limit) times the recent seconds per result."""
-        term, told = self.opt.termination, len(self.opt.told)
+        term, told = self.stopping, len(self.opt.told)
         if len(self._told_times) < 3:
             return None
         recent = self._told_times[-10:]

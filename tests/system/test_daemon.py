@@ -1,0 +1,130 @@
+"""The optimizer daemon as a process of its own, with a broker and function workers, all on loopback.
+
+- End to end on forrester: the daemon finishes, its recommendation is within 0.02 of f_hi's minimizer,
+  both fidelities were used, and the sim workers were busy while the "robot" (a slow real-fidelity
+  function worker) walked.
+- Killed mid-study and started again: it continues from the ledger; no trial is run twice; the counts add up.
+- The robot gate: where the simulations fall, no real trial is ever sent.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from simreal.broker.client import Client
+from simreal.broker.ledger import read_ledger
+from simreal.broker.processes import endpoint, free_port, spawn, start_broker, start_function_worker, stop, wait_workers
+from simreal.cli.utilization import sim_idle_fraction_while_robot_busy
+
+FORRESTER_X_OPT = 0.757249
+pytestmark = pytest.mark.slow
+
+
+class System:
+    def __init__(self, tmp: Path) -> None:
+        self.tmp, self.port = tmp, free_port()
+        self.endpoint = endpoint(self.port)
+        self.procs: list[subprocess.Popen] = []
+
+    def start(self, sims: int = 2, sim_delay: float = 1.0, real_delay: float = 3.0) -> None:
+        self.procs.append(start_broker(self.port, str(self.tmp / "ledger.sqlite"), log_path=str(self.tmp / "b.log")))
+        for i in range(sims):
+            self.procs.append(start_function_worker(self.port, "--fidelity", "sim", "--delay", str(sim_delay),
+                                                    "--name", f"sim-{i}", log_path=str(self.tmp / f"s{i}.log")))
+        self.procs.append(start_function_worker(self.port, "--fidelity", "real", "--delay", str(real_delay),
+                                                "--name", "robot", log_path=str(self.tmp / "r.log")))
+        with Client(self.endpoint, timeout=20.0) as client:
+            wait_workers(client, sims + 1)
+
+    def optimize(self, study: str | Path, *extra: str) -> subprocess.Popen:
+        proc = spawn(["optimize", str(study), "--connect", self.endpoint, "--out", str(self.tmp / "out"),
+                      "--log-level", "INFO", *extra], log_path=str(self.tmp / "daemon.log"))
+        self.procs.append(proc)
+        return proc
+
+    def result(self) -> dict:
+        return json.loads((self.tmp / "out" / "result.json").read_text())
+
+    def trials(self):
+        _, trials = read_ledger(str(self.tmp / "ledger.sqlite"))
+        return trials
+
+
+@pytest.fixture
+def system(tmp_path):
+    s = System(tmp_path)
+    yield s
+    stop(s.procs)
+
+
+def _wait(proc: subprocess.Popen, timeout: float, log: Path) -> None:
+    try:
+        assert proc.wait(timeout) == 0, log.read_text()[-3000:]
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the daemon did not finish in {timeout} s:\n{log.read_text()[-3000:]}")
+
+
+def test_forrester_end_to_end(system):
+    system.start()
+    _wait(system.optimize("forrester"), 240, system.tmp / "daemon.log")
+    result = system.result()
+    assert result["stopped_by"] in ("entropy", "max_iterations")
+    assert abs(result["recommendation"]["params"]["x1"] - FORRESTER_X_OPT) <= 0.02, result
+    trials = system.trials()
+    done = [t for t in trials if t.state == "done"]
+    assert {t.fidelity for t in done} == {"sim", "real"}
+    assert result["iterations"] == len(done)
+    assert all(t.meta and "delta_h" in t.meta for t in trials), "every decision's numbers are in the ledger"
+    idle = sim_idle_fraction_while_robot_busy(trials)
+    print(f"sim workers idle while the robot walked: {idle:.1%}")
+    assert idle is not None and idle < 0.25
+
+
+def test_killed_daemon_resumes_without_repeating_a_trial(system):
+    system.start(real_delay=0.3)
+    first = system.optimize("forrester")
+    deadline = time.monotonic() + 120
+    while sum(t.state == "done" for t in system.trials()) < 12:
+        assert first.poll() is None, (system.tmp / "daemon.log").read_text()[-3000:]
+        assert time.monotonic() < deadline, "the daemon made no progress"
+        time.sleep(0.2)
+    os.kill(first.pid, signal.SIGKILL)
+    first.wait()
+    before = {t.trial_id: t for t in system.trials()}
+    _wait(system.optimize("forrester"), 240, system.tmp / "daemon.log")
+    trials = system.trials()
+    # what was finished before the kill is unchanged, and nothing was submitted twice
+    for t in trials:
+        if t.trial_id in before and before[t.trial_id].state == "done":
+            assert t.cost == before[t.trial_id].cost and len(t.attempts) == len(before[t.trial_id].attempts)
+    points = [(t.fidelity, tuple(sorted(t.params.items()))) for t in trials]
+    assert len(points) == len(set(points)), "a decision was submitted twice"
+    assert all(len([a for a in t.attempts if a.get("outcome") == "done"]) <= 1 for t in trials)
+    result = system.result()
+    assert result["iterations"] == sum(t.state == "done" for t in trials)
+    assert sum(sum(v.values()) for v in result["trials"].values()) == len(trials)
+    assert "rebuilt forrester from the ledger" in (system.tmp / "daemon.log").read_text()
+
+
+def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, tmp_path):
+    study = tmp_path / "gate.toml"
+    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
+                     .replace('name = "forrester"', 'name = "gate"')
+                     .replace('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.85, 1.0] }')
+                     .replace("max_fall_probability = 1.0", "max_fall_probability = 0.3")
+                     .replace("max_iterations = 60", "max_iterations = 40"))
+    system.start(real_delay=0.3)
+    _wait(system.optimize(study), 240, system.tmp / "daemon.log")
+    trials = system.trials()
+    sim_falls = [t for t in trials if t.fidelity == "sim" and t.fell]
+    real = [t for t in trials if t.fidelity == "real"]
+    assert sim_falls, "the simulations explored the fall region"
+    assert real, "the robot was used"
+    assert all(t.params["x1"] < 0.85 for t in real), [t.params for t in real]
+    assert not any(t.fell for t in real)
