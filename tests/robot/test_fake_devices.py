@@ -83,3 +83,26 @@ def test_gap_toml(tmp_path):
     with pytest.raises(ValueError, match="not valid TOML"):
         load_gap(f)
     assert load_gap(None) is DEFAULT_GAP
+
+
+def test_fake_robot_cli_rejects_a_bad_gap_file(tmp_path):
+    import subprocess
+    import sys
+
+    bad = tmp_path / "gap.toml"
+    bad.write_text("foot_fricton = 0.5\n")
+    out = subprocess.run([sys.executable, "-m", "simreal.cli", "fake-robot", "--link", str(tmp_path / "tty"),
+                          "--gap", str(bad)], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "foot_fricton" in out.stderr and "gap.toml" in out.stderr
+    assert not (tmp_path / "tty").exists()
+
+
+def test_fake_robot_removes_its_link_on_a_clean_stop(fake_robot_factory):
+    import os
+
+    fake = fake_robot_factory("--backend", "simple")
+    assert os.path.islink(fake.link) and os.readlink(fake.link).startswith("/dev/pts/")
+    out = fake.stop()
+    assert "fake robot stopped" in out
+    assert not os.path.lexists(fake.link)

@@ -6,9 +6,7 @@ import os
 import signal
 import time
 
-import numpy as np
 import pytest
-import serial
 
 from simreal.broker.processes import wait_workers
 from simreal.workers.gait.joints import JOINT_INDEX, SERVO_IDS
@@ -43,7 +41,7 @@ def test_real_trials_complete_and_a_huge_gain_falls_into_the_safe_state(robot_cl
     with rc.client() as c:
         wait_workers(c, 1, fidelity="real")
         _study(c, "walk", SHORT)
-        expert = {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.0}
+        expert = {"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.0}  # stands in the sim and on the robot
         record = c.wait(c.submit("walk", "real", expert), timeout=60)
         assert record.state == "done", rc.logs_text()
         assert not record.fell
@@ -60,7 +58,7 @@ def test_real_trials_complete_and_a_huge_gain_falls_into_the_safe_state(robot_cl
         assert record.components["safe_state_reached"] == 1.0
         assert record.components["sim_seconds"] < 2.0
     # the servos were left crouching: read the knee and hip goals back through the port
-    driver = Cm730Driver.open(str(rc.link))
+    driver = Cm730Driver.open(str(rc.link), timeout=0.05, retries=5)
     try:
         want = reg.DEFAULT_CALIBRATION.to_ticks(crouch_pose())
         for joint in ("left_knee", "right_knee", "left_hip_pitch", "right_ankle_pitch"):
@@ -115,9 +113,11 @@ def test_sigint_during_a_trial_stops_safely_and_reports_interrupted(robot_cluste
         assert any("SIGINT" in r for r in record.reasons), record.reasons
         assert record.cost is None
         assert worker.wait(15) == 0  # the worker stops after reporting
-    driver = Cm730Driver.open(str(rc.link))
+    driver = Cm730Driver.open(str(rc.link), timeout=0.05, retries=5)
     try:  # torque-off safe state: every servo limp
         for sid in (SERVO_IDS[0], SERVO_IDS[12], SERVO_IDS[-1]):
             assert driver.read(sid, reg.MX_TORQUE_ENABLE, 1) == b"\x00"
+    except Exception as exc:
+        raise AssertionError(f"{exc}\n{rc.logs_text()}") from exc
     finally:
         driver.close()

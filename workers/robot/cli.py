@@ -23,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where a fall or a fault leaves the robot (default: crouch)")
     parser.add_argument("--cm730", choices=sorted(reg.CM730_MAPS), default="custom",
                         help="CM730 register map (default: the robot's custom firmware)")
+    parser.add_argument("--no-realtime", action="store_true",
+                        help="walk without SCHED_FIFO (the 100 Hz cycle then follows the machine's load)")
     parser.add_argument("--name", help="worker name (default real-<host>-<pid>)")
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
     parser.add_argument("--log-level", default="WARNING")
@@ -35,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     worker = RobotWorker(args.port, args.baud, confirm=not args.no_confirm, safe_state=args.safe_state,
-                         cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True))
+                         cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True),
+                         realtime=not args.no_realtime)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: worker.on_signal(signum))
     print(f"robot worker on {args.port} (safe state {args.safe_state}"

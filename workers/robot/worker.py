@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import os
 import threading
-import time
 from collections.abc import Callable
 
 from simreal.workers.robot import registers as reg
@@ -25,9 +24,10 @@ from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInt
 class RobotWorker:
     def __init__(self, port: str, baud: int = 1_000_000, confirm: bool = True, safe_state: str = "crouch",
                  cm_map: reg.Cm730Map = reg.CUSTOM_CM730, input_fn: Callable[[str], str] = input,
-                 say: Callable[[str], None] = print, stop: threading.Event | None = None) -> None:
+                 say: Callable[[str], None] = print, stop: threading.Event | None = None,
+                 realtime: bool = True) -> None:
         self.port, self.baud, self.confirm, self.safe_state, self.cm_map = port, baud, confirm, safe_state, cm_map
-        self.input_fn, self.say = input_fn, say
+        self.input_fn, self.say, self.realtime = input_fn, say, realtime
         self.stop = stop or threading.Event()
         self.interrupt = threading.Event()  # set by a signal during a trial
         self.interrupt_reason = "interrupted"
@@ -83,7 +83,7 @@ class RobotWorker:
         try:
             out = walk_real(scenario, params, self.port, self.baud, ctx.seed, self.safe_state, stop_walk,
                             progress=lambda f: ctx.progress(f, "walking"), cm_map=self.cm_map,
-                            bounds=ctx.bounds or scenario.bounds)
+                            bounds=ctx.bounds or scenario.bounds, realtime=self.realtime)
         except PlantInterrupted as exc:
             self.needs_reset = "the last trial was interrupted"
             reason = self.interrupt_reason if self.interrupt.is_set() else "cancelled by the broker"
@@ -129,12 +129,3 @@ class _Either:
 
     def set(self) -> None:
         self.a.set()
-
-
-def wait_for(predicate: Callable[[], bool], timeout: float, step: float = 0.05) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return predicate()
