@@ -41,7 +41,9 @@ class SimConfig:
     Gap — `mass_scale` per link kind of `RobotModelConfig.masses` (e.g. {"thigh": 1.05}),
     `trunk_mass_scale`, `trunk_com_offset` (m, trunk frame), `foot_friction` / `ground_friction` (μ,
     PyBullet multiplies the two), `friction_anchor` (PyBullet's positional friction correction on the
-    soles: without it the standing robot creeps ≈ 5 mm/s at a 5 ms step), `servo_gain_scale` (< 1 = more compliant), `backlash_rad` (total play),
+    soles: without it the standing robot creeps ≈ 5 mm/s at a 5 ms step), `foot_spinning_friction`
+    (the sole patch's torsional friction, which four point contacts lack: without it the feet twist
+    and the heading drifts up to 1 rad in 7 s at finer numerics), `servo_gain_scale` (< 1 = more compliant), `backlash_rad` (total play),
     `command_latency_cycles`, orientation noise σ per cycle and per-trial bias σ (rad, small random
     rotations), gyro noise / bias σ (rad/s), `quantize_encoders`, `ground_tilt` (roll, pitch; rad),
     pushes (force range N, duration s, mean interval s ± 25%, direction "sagittal" | "lateral" |
@@ -63,6 +65,7 @@ class SimConfig:
     foot_friction: float = 1.0
     ground_friction: float = 1.0
     friction_anchor: bool = True  # positional friction correction: without it a standing robot creeps
+    foot_spinning_friction: float = 0.05  # torsional friction of a sole's contact patch (m)
     servo_gain_scale: float = 1.0
     backlash_rad: float = 0.0
     command_latency_cycles: int = 0
@@ -166,6 +169,7 @@ class PyBulletPlant:
         self._foot_links = {side: self._index[f"{side}_ankle_roll"] for side in ("left", "right")}
         for link in self._foot_links.values():
             p.changeDynamics(self._body, link, lateralFriction=s.foot_friction,
+                             spinningFriction=s.foot_spinning_friction,
                              frictionAnchor=int(s.friction_anchor), physicsClientId=c)
         dyn = p.getDynamicsInfo(self._body, -1, physicsClientId=c)
         self._com_local = np.array(dyn[3])  # trunk CoM in the trunk frame (getBase… returns the CoM frame)
