@@ -86,3 +86,13 @@ def test_override_syntax():
     assert parse_override("parameters.x1=[0.0, 0.5]") == ("parameters.x1", [0.0, 0.5])
     with pytest.raises(StudyError, match="KEY=VALUE"):
         parse_override("nonsense")
+
+
+def test_gait_studies_match_their_scenarios():
+    from simreal.workers.gait.scenarios import get_scenario
+
+    gait = [load_study(n) for n in shipped_studies() if load_study(n).task["kind"] == "gait"]
+    assert {s.name for s in gait} >= {"ankle2d", "arm_ankle4d"}
+    for study in gait:
+        scenario = get_scenario(study.task["scenario"])
+        assert study.bounds == dict(scenario.bounds), study.name
