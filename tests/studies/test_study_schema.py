@@ -71,8 +71,8 @@ def test_invalid_toml_is_reported():
 
 
 def test_overrides_replace_keys_and_are_validated():
-    study = load_study("forrester", {"termination.max_iterations": 12, "fidelities.sim.cost": 2.0})
-    assert study.termination.max_iterations == 12
+    study = load_study("forrester", {"termination.max_iterations": 25, "fidelities.sim.cost": 2.0})
+    assert study.termination.max_iterations == 25
     assert study.fidelities["sim"].cost == 2.0
     # the study as run is written back as TOML and reads the same
     assert parse_study(study.source) == study
