@@ -1,0 +1,286 @@
+"""The paper's comparison reproduced against our simulated robot (Rodriguez et al. 2018, "Experimental
+Results"): MF-ES against ES on real trials only, the greedy random search with 25 real trials, and the
+sim-optimal gains transferred to the real robot, all measured against the real optimum.
+
+For tractability everything runs in-process with direct evaluators instead of through the broker:
+a sim trial is `SimTrialRunner.run` (N repeats, J_sim = mean S + ν), a real trial is one walk of the
+emulated robot with its default reality gap (`evaluate_direct`, the real trial's code path faster than
+real time). The optimizer loop is sequential: ask (both fidelities, real candidates limited to the fall
+model's P(fall) ≤ p), evaluate, tell — the paper's loop; the broker's asynchronous version differs only
+in keeping several sims in flight.
+
+Ground truth: dense grids (G points per dimension, R walks per point) of J_sim and J_real, cached in
+OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin; the sim-optimal gains are the sim
+grid's argmin. J_real between grid points is the linear interpolation of the real grid (used to follow a
+method's recommendation over its trials: "real trials to reach the same cost"). Every final parameter
+set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
+
+When the scenario ships no study file, the model's prior is set "from initial experiments" the way the
+paper did: μ_sim, σ_sim from the sim grid; μ_ε, σ_ε from the real-minus-sim grid; the noise stds from the
+spread of the grid's repeats.
+"""
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing as mp
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+EVAL_SEED0 = 700_000
+GRID_SEED0 = 500_000
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    scenario: str = "ankle2d"
+    seeds: tuple[int, ...] = (0, 1, 2)
+    grid: int = 9  # points per dimension of the dense grids
+    grid_repeats: int = 2  # walks per grid point
+    sim_repeats: int = 3  # N per sim trial of MF-ES
+    max_iterations: int = 80  # MF-ES iterations (sim + real)
+    min_iterations: int = 20
+    threshold: float = 0.05  # the entropy criterion's threshold on the filtered E[ΔH]
+    max_real: int | None = None  # MF-ES real trials (default 25 in 2D, 35 in 4D)
+    es_real_trials: int = 50  # real-only ES budget
+    random_trials: int = 25  # the paper's random search budget
+    eval_walks: int = 10
+    jobs: int = 2
+    methods: tuple[str, ...] = ("mfes", "es_real", "random")
+
+    def real_budget(self, dim: int) -> int:
+        return self.max_real if self.max_real is not None else (25 if dim <= 2 else 35)
+
+
+# ---------------------------------------------------------------------- evaluation primitives
+def walks(kind: str, scenario_name: str, params: dict[str, float], seed: int, n: int) -> list[dict]:
+    """n walks at params: kind "sim" (PyBullet) or "real" (emulated robot); per walk cost, penalty, fell."""
+    from simreal.workers.gait.scenarios import get_scenario
+
+    scenario = get_scenario(scenario_name)
+    if kind == "sim":
+        from simreal.workers.sim.trial import SimTrialRunner
+
+        with SimTrialRunner(1) as runner:
+            out = runner.run(scenario, params, repeats=n, seed=seed)
+        return [{"cost": c, "penalty": out["penalty"], "fell": f} for c, f in zip(out["costs"], out["fell_repeats"])]
+    from simreal.workers.robot.direct import evaluate_direct
+
+    rows = []
+    for k in range(n):
+        r = evaluate_direct(scenario, params, seed=seed + k)
+        rows.append({"cost": r["cost"], "penalty": r["penalty"], "fell": r["fell"]})
+    return rows
+
+
+def _walks_job(job: tuple) -> list[dict]:
+    return walks(*job)
+
+
+def _pool_map(fn, jobs: list, processes: int) -> list:
+    if processes <= 1 or len(jobs) <= 1:
+        return [fn(j) for j in jobs]
+    with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:  # spawn: PyBullet state
+        return pool.map(fn, jobs, chunksize=1)
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
+# ---------------------------------------------------------------------- dense grids
+def grid_axes(bounds: list[tuple[float, float]], g: int) -> list[np.ndarray]:
+    return [np.linspace(lo, hi, g) for lo, hi in bounds]
+
+
+def dense_grid(kind: str, cfg: ExperimentConfig, out: Path) -> dict:
+    """J on the G^d grid (mean over R walks, falls counted), cached in OUT/grid_KIND.json."""
+    from simreal.workers.gait.scenarios import get_scenario
+
+    scenario = get_scenario(cfg.scenario)
+    path = out / f"grid_{kind}.json"
+    key = {"scenario": cfg.scenario, "grid": cfg.grid, "repeats": cfg.grid_repeats, "bounds": list(scenario.bounds.values())}
+    if path.is_file():
+        old = json.loads(path.read_text())
+        if old.get("key") == json.loads(json.dumps(key)):
+            return old
+    axes = grid_axes(list(scenario.bounds.values()), cfg.grid)
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+    jobs = [(kind, cfg.scenario, dict(zip(scenario.names, map(float, x))), GRID_SEED0 + 1000 * i, cfg.grid_repeats)
+            for i, x in enumerate(mesh)]
+    rows = _pool_map(_walks_job, jobs, cfg.jobs)
+    data = {"key": key, "names": list(scenario.names), "axes": [a.tolist() for a in axes],
+            "points": mesh.tolist(), "cost": [float(np.mean([w["cost"] for w in r])) for r in rows],
+            "walk_std": [float(np.std([w["cost"] for w in r], ddof=1)) if len(r) > 1 else 0.0 for r in rows],
+            "falls": [int(sum(w["fell"] for w in r)) for r in rows]}
+    i = int(np.argmin(data["cost"]))
+    data["argmin"] = {"params": dict(zip(scenario.names, mesh[i].tolist())), "cost": data["cost"][i]}
+    _write_json(path, data)
+    return data
+
+
+def interpolator(grid: dict):
+    """J(x) by linear interpolation of a dense grid (x in original units, shape (..., d))."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    axes = [np.asarray(a) for a in grid["axes"]]
+    values = np.asarray(grid["cost"]).reshape([len(a) for a in axes])
+    f = RegularGridInterpolator(axes, values, bounds_error=False, fill_value=None)
+    return lambda x: f(np.atleast_2d(np.asarray(x, float)))
+
+
+def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float]:
+    """Model settings "from initial experiments": the grids' means, spreads and repeat noise."""
+    js, jr = np.asarray(sim["cost"]), np.asarray(real["cost"])
+    eps = jr - js
+    noise_sim = float(np.median(sim["walk_std"])) / math.sqrt(sim_repeats)
+    noise_real = float(np.median(real["walk_std"]))
+    return {"mean_sim": float(js.mean()), "sigma_sim": float(max(js.std(), 1e-3)),
+            "mean_error": float(eps.mean()), "sigma_error": float(max(eps.std(), 1e-3)),
+            "noise_sim": max(noise_sim, 1e-3), "noise_error": float(max(math.sqrt(max(noise_real**2 - noise_sim**2, 0.0)), 1e-3))}
+
+
+# ---------------------------------------------------------------------- one method, one seed
+def _optimizer(cfg: ExperimentConfig, bounds, prior: dict, seed: int, costs: dict[str, float]):
+    from simreal.optimizer.api import MultiFidelityEntropySearch
+
+    return MultiFidelityEntropySearch(bounds, costs, seed, lengthscale_fraction=0.125, alpha=0.25,
+                                      min_iterations=cfg.min_iterations, max_iterations=cfg.max_iterations,
+                                      termination_threshold=cfg.threshold, **prior)
+
+
+def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
+    """One method with one seed: its trials, its recommendation after each trial, its final gains."""
+    from simreal.optimizer.api import NoFeasiblePoint
+    from simreal.optimizer.baselines import GreedyRandomSearch
+    from simreal.workers.gait.scenarios import get_scenario
+
+    method, cfg, prior, real_grid, seed = job
+    scenario = get_scenario(cfg.scenario)
+    names, bounds = scenario.names, list(scenario.bounds.values())
+    j_real = interpolator(real_grid)
+    trials: list[dict] = []
+    trace: list[dict] = []
+    rng_seed = 10_000 * (seed + 1)
+
+    def evaluate(kind: str, x: np.ndarray) -> dict:
+        params = dict(zip(names, map(float, x)))
+        n = cfg.sim_repeats if kind == "sim" else 1
+        rows = walks(kind, cfg.scenario, params, rng_seed + len(trials) * 10, n)
+        out = {"fidelity": kind, "x": [float(v) for v in x], "cost": float(np.mean([r["cost"] for r in rows])),
+               "fell": any(r["fell"] for r in rows)}
+        trials.append(out)
+        return out
+
+    def note(x: np.ndarray, predicted: float) -> None:
+        trace.append({"trials": len(trials), "real": sum(t["fidelity"] == "real" for t in trials),
+                      "x": [float(v) for v in x], "predicted": float(predicted), "j_real": float(j_real(x)[0])})
+
+    budget = cfg.real_budget(len(names))
+    if method in ("mfes", "es_real"):
+        costs = {"sim": 10.0, "real": 50.0} if method == "mfes" else {"real": 50.0}
+        opt = _optimizer(cfg, bounds, prior, seed, costs)
+        real_limit = budget if method == "mfes" else cfg.es_real_trials
+        while True:
+            n_real = sum(t["fidelity"] == "real" for t in trials)
+            if method == "es_real" and n_real >= real_limit:
+                break
+            if method == "mfes" and (opt.should_stop() or len(trials) >= cfg.max_iterations):
+                break
+            try:
+                fid = None if n_real < real_limit else "sim"
+                s = opt.ask(fidelity=fid if method == "mfes" else "real", max_fall_probability=0.2)
+            except NoFeasiblePoint:
+                s = opt.ask(fidelity="sim")
+            r = evaluate(s.fidelity, s.x)
+            opt.tell(s.x, s.fidelity, r["cost"], fell=r["fell"])
+            x, m, _ = opt.recommend()
+            note(x, m)
+        final = opt.recommend()[0]
+    elif method == "random":
+        rs = GreedyRandomSearch(bounds, seed)
+        for _ in range(cfg.random_trials):
+            x = rs.ask()
+            rs.tell(x, evaluate("real", x)["cost"])
+            note(rs.best_x, rs.best_y)
+        final = rs.best_x
+    else:
+        raise ValueError(f"unknown method {method!r}")
+    return {"method": method, "seed": seed, "trials": trials, "trace": trace,
+            "final": dict(zip(names, map(float, final))),
+            "real_trials": sum(t["fidelity"] == "real" for t in trials),
+            "sim_trials": sum(t["fidelity"] == "sim" for t in trials),
+            "real_falls": sum(t["fell"] for t in trials if t["fidelity"] == "real"),
+            "sim_falls": sum(t["fell"] for t in trials if t["fidelity"] == "sim")}
+
+
+# ---------------------------------------------------------------------- the whole experiment
+def _summary(rows: list[dict]) -> dict[str, float]:
+    from scipy import stats
+
+    c = np.array([r["cost"] for r in rows])
+    s = np.array([r["cost"] - r["penalty"] for r in rows])
+    n = len(c)
+    sd = float(c.std(ddof=1)) if n > 1 else 0.0
+    return {"n": n, "mean": float(c.mean()), "std": sd,
+            "ci95": float(stats.t.ppf(0.975, n - 1)) * sd / math.sqrt(n) if n > 1 else math.inf,
+            "stability_mean": float(s.mean()), "falls": int(sum(r["fell"] for r in rows))}
+
+
+def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
+    """Grids, method runs (cached per method and seed in OUT/runs/), final walks, targets → OUT/experiment.json."""
+    from simreal.report.experiment_targets import targets
+    from simreal.workers.gait.scenarios import get_scenario
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "runs").mkdir(exist_ok=True)
+    scenario = get_scenario(cfg.scenario)
+    log(f"dense grids: {cfg.grid}^{len(scenario.names)} points × {cfg.grid_repeats} walks (sim, real)")
+    sim_grid, real_grid = dense_grid("sim", cfg, out), dense_grid("real", cfg, out)
+    prior = prior_from_grids(sim_grid, real_grid, cfg.sim_repeats)
+    log(f"prior from the grids: {prior}")
+    jobs, runs = [], {}
+    for method in cfg.methods:
+        for seed in cfg.seeds:
+            path = out / "runs" / f"{method}_{seed}.json"
+            if path.is_file():
+                runs[(method, seed)] = json.loads(path.read_text())
+            else:
+                jobs.append((method, cfg, prior, real_grid, seed))
+    log(f"method runs: {len(jobs)} to do, {len(runs)} cached")
+    for job, result in zip(jobs, _pool_map(run_method, jobs, cfg.jobs)):
+        _write_json(out / "runs" / f"{job[0]}_{job[4]}.json", result)
+        runs[(job[0], job[4])] = result
+    sets = {"expert": dict(scenario.expert), "zero": scenario.zero(),
+            "sim_optimal": sim_grid["argmin"]["params"], "real_optimum": real_grid["argmin"]["params"]}
+    for (method, seed), r in sorted(runs.items()):
+        sets[f"{method}/{seed}"] = r["final"]
+    path = out / "evaluation.json"
+    evaluation = json.loads(path.read_text()) if path.is_file() else {}
+    todo = [k for k in sets if k not in evaluation or evaluation[k]["params"] != sets[k]
+            or len(evaluation[k]["walks"]) != cfg.eval_walks]
+    log(f"final walks: {len(todo)} sets × {cfg.eval_walks}")
+    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0, cfg.eval_walks) for k in todo], cfg.jobs)
+    for k, rows in zip(todo, done):
+        evaluation[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
+    _write_json(path, evaluation)
+    result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],
+              "real_grid_argmin": real_grid["argmin"], "evaluation": {k: v["summary"] | {"params": v["params"]}
+                                                                       for k, v in evaluation.items() if k in sets},
+              "runs": {f"{m}/{s}": {k: r[k] for k in ("real_trials", "sim_trials", "real_falls", "sim_falls", "final")}
+                       for (m, s), r in sorted(runs.items())}}
+    result["targets"] = targets(result, runs, len(scenario.names))
+    _write_json(out / "experiment.json", result)
+    from simreal.report.experiment_plots import experiment_figures
+
+    result["figures"] = [str(p.name) for p in experiment_figures(result, runs, sim_grid, real_grid, out)]
+    _write_json(out / "experiment.json", result)
+    return result
+
+
+__all__ = ["ExperimentConfig", "run_experiment", "run_method", "dense_grid", "prior_from_grids", "walks"]

@@ -1,0 +1,82 @@
+"""The issue's targets measured on an experiment's results (each a row: what, the figure, met or not).
+
+With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot:
+- MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
+- better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
+- improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
+  1 − J̄_opt/J̄_zero and the most any gains could gain over expert, 1 − J̄_opt/J̄_expert
+- real trials ≤ 25 (2D) / 35 (4D), and ≤ half of what real-only ES needs to reach the same cost
+  (the first real trial after which ES's recommendation, valued on the interpolated real grid, is within
+  2% of MF-ES's final recommendation valued the same way)
+- no fall of the real robot during MF-ES; the random search's falls counted
+- the gap matters: J̄_simopt ≥ 1.10 J̄_opt
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+REACH_TOLERANCE = 1.02
+
+
+def _better(ev: dict, a: str, b: str) -> bool:
+    return ev[b]["mean"] - ev[a]["mean"] > ev[a]["ci95"] + ev[b]["ci95"]
+
+
+def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
+    """The number of real trials after which a run's recommendation is valued ≤ level (None: never)."""
+    for row in trace:
+        if row["j_real"] <= level:
+            return int(row["real"])
+    return None
+
+
+def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int) -> dict[str, Any]:
+    ev = result["evaluation"]
+    opt, expert, zero, simopt = ev["real_optimum"], ev["expert"], ev["zero"], ev["sim_optimal"]
+    budget = 25 if dim <= 2 else 35
+    per_seed = []
+    for (method, seed), run in sorted(runs.items()):
+        if method != "mfes":
+            continue
+        key = f"mfes/{seed}"
+        m = ev[key]
+        row: dict[str, Any] = {
+            "seed": seed, "cost": m["mean"], "ci95": m["ci95"],
+            "within_5pct_of_optimum": m["mean"] <= 1.05 * opt["mean"],
+            "gap_to_optimum_pct": 100.0 * (m["mean"] / opt["mean"] - 1.0),
+            "better_than_expert_beyond_ci": _better(ev, key, "expert"),
+            "better_than_sim_optimal_beyond_ci": _better(ev, key, "sim_optimal"),
+            "improvement_over_expert_pct": 100.0 * (1.0 - m["mean"] / expert["mean"]),
+            "improvement_over_expert_no_penalty_pct": 100.0 * (1.0 - m["stability_mean"] / expert["stability_mean"]),
+            "real_trials": run["real_trials"], "sim_trials": run["sim_trials"],
+            "real_trials_within_budget": run["real_trials"] <= budget, "real_falls": run["real_falls"],
+        }
+        es = runs.get(("es_real", seed))
+        if es is not None and run["trace"]:
+            level = run["trace"][-1]["j_real"] * REACH_TOLERANCE
+            need = es_trials_to_reach(es["trace"], level)
+            row["es_real_trials_to_same_cost"] = need
+            # ES that never got there within its budget needs more than the budget: compare with that
+            need_bound = need if need is not None else es["real_trials"] + 1
+            row["at_most_half_of_es"] = run["real_trials"] <= 0.5 * need_bound
+        per_seed.append(row)
+    random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
+    out = {
+        "real_trial_budget": budget,
+        "range_zero_to_optimum_pct": 100.0 * (1.0 - opt["mean"] / zero["mean"]),
+        "most_possible_over_expert_pct": 100.0 * (1.0 - opt["mean"] / expert["mean"]),
+        "sim_optimal_over_optimum_pct": 100.0 * (simopt["mean"] / opt["mean"] - 1.0),
+        "gap_matters": simopt["mean"] >= 1.10 * opt["mean"],
+        "random_search_falls": random_falls,
+        "mfes": per_seed,
+    }
+    if per_seed:
+        for k in ("cost", "gap_to_optimum_pct", "improvement_over_expert_pct", "real_trials"):
+            out[f"median_{k}"] = float(np.median([r[k] for r in per_seed]))
+        for k in ("within_5pct_of_optimum", "better_than_expert_beyond_ci", "better_than_sim_optimal_beyond_ci",
+                  "real_trials_within_budget", "at_most_half_of_es"):
+            out[f"seeds_{k}"] = f"{sum(bool(r.get(k)) for r in per_seed)}/{len(per_seed)}"
+        out["mfes_real_falls"] = int(sum(r["real_falls"] for r in per_seed))
+    return out
