@@ -3,8 +3,10 @@
     simreal bench sim [--jobs J] [--repeats N] [--scenario S] [--json]
 
 - real_time_factor: simulated seconds per wall second of whole walks (physics + controller) in one
-  process, the median over `--rtf-runs` walks; `physics_fraction` is the share of the loop's time spent
-  in `plant.write` (the physics), the rest being the controller and sensor reads.
+  process, the median over `--rtf-runs` walks; `cpu_real_time_factor` the same per CPU second of this
+  process (what one free core gives: on a shared machine wall time includes waiting for the CPU, see
+  `load_average`); `physics_fraction` is the share of the loop's time spent in `plant.write` (the
+  physics), the rest being the controller and sensor reads.
 - scaling: for J = 1..`--jobs`, N repeats over a warm pool of J processes: repeats_per_s and the
   speed-up over J = 1 (the target is ≥ 0.8·J up to the core count). `repeats_per_s` and `jobs` at the
   top level are those of the largest J.
@@ -27,8 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true")
 
 
-def _timed_walk(scenario, params, seed: int) -> tuple[float, float, float]:
-    """(sim seconds, wall seconds, seconds inside plant.write) of one walk."""
+def _timed_walk(scenario, params, seed: int) -> tuple[float, float, float, float]:
+    """(sim seconds, wall seconds, seconds inside plant.write, CPU seconds) of one walk."""
     from simreal.workers.gait.walk import run_walk
     from simreal.workers.sim.pybullet_plant import PyBulletPlant
 
@@ -42,10 +44,10 @@ def _timed_walk(scenario, params, seed: int) -> tuple[float, float, float]:
             spent[0] += time.perf_counter() - t
 
         plant.write = timed_write  # instance attribute: only this plant is timed
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = run_walk(plant, scenario, params, seed=seed, trace=False)
-        wall = time.perf_counter() - t0
-    return result.sim_seconds, wall, spent[0]
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return result.sim_seconds, wall, spent[0], cpu
 
 
 def measure(jobs: int, repeats: int, rtf_runs: int, scenario_name: str) -> dict:
@@ -56,8 +58,9 @@ def measure(jobs: int, repeats: int, rtf_runs: int, scenario_name: str) -> dict:
     scenario = get_scenario(scenario_name)
     params = dict(scenario.expert)
     runs = [_timed_walk(scenario, params, seed) for seed in range(rtf_runs)]
-    rtfs = [s / w for s, w, _ in runs]
-    physics = [p / w for _, w, p in runs]
+    rtfs = [s / w for s, w, _, _ in runs]
+    cpu_rtfs = [s / c for s, _, _, c in runs]
+    physics = [p / w for _, w, p, _ in runs]
     scaling = []
     for j in range(1, jobs + 1):
         with SimTrialRunner(j) as runner:
@@ -72,6 +75,7 @@ def measure(jobs: int, repeats: int, rtf_runs: int, scenario_name: str) -> dict:
         row["efficiency"] = row["speedup"] / row["jobs"]
     sim = SimConfig()
     return {"real_time_factor": statistics.median(rtfs), "real_time_factor_runs": rtfs,
+            "cpu_real_time_factor": statistics.median(cpu_rtfs),
             "physics_fraction": statistics.median(physics), "repeats_per_s": scaling[-1]["repeats_per_s"],
             "jobs": jobs, "scaling": scaling, "cores": os.cpu_count(), "walk_seconds": scenario.sequence.duration,
             "time_step": sim.time_step, "solver_iterations": sim.solver_iterations,
