@@ -104,7 +104,11 @@ def dense_grid(kind: str, cfg: ExperimentConfig, out: Path) -> dict:
 
     scenario = get_scenario(cfg.scenario)
     path = out / f"grid_{kind}.json"
-    key = {"scenario": cfg.scenario, "grid": cfg.grid, "repeats": cfg.grid_repeats, "bounds": list(scenario.bounds.values())}
+    from simreal.workers.robot.gap import DEFAULT_GAP
+
+    # the cache holds only for the same scenario, grid and default gap (both still being tuned)
+    key = {"scenario": cfg.scenario, "grid": cfg.grid, "repeats": cfg.grid_repeats,
+           "bounds": list(scenario.bounds.values()), "scenario_repr": repr(scenario), "gap": repr(DEFAULT_GAP)}
     if path.is_file():
         old = json.loads(path.read_text())
         if old.get("key") == json.loads(json.dumps(key)):

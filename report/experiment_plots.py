@@ -23,6 +23,7 @@ def _costs(result: dict, out: Path) -> Path:
     groups: dict[str, list[dict]] = {}
     for key, s in ev.items():
         groups.setdefault(key.split("/")[0], []).append(s)
+    labels = dict(LABELS, random=f"random search ({result['config']['random_trials']} real)")
     order = [k for k in ("zero", "expert", "sim_optimal", "random", "es_real", "mfes", "real_optimum") if k in groups]
     fig, ax = plt.subplots(figsize=(9, 4.2))
     for i, k in enumerate(order):
@@ -33,7 +34,7 @@ def _costs(result: dict, out: Path) -> Path:
             if r["falls"]:
                 ax.annotate(f"{r['falls']} fell", (x, r["mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
     ax.axhline(ev["real_optimum"]["mean"] * 1.05, color="k", ls=":", lw=1, label="real optimum + 5%")
-    ax.set_xticks(range(len(order)), [LABELS[k] for k in order], rotation=20, ha="right", fontsize=8)
+    ax.set_xticks(range(len(order)), [labels[k] for k in order], rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("J on the fake robot (mean ± 95% CI)")
     ax.set_title(f"{result['config']['scenario']}: final gains on the real robot "
                  f"({result['config']['eval_walks']} walks each)")

@@ -100,10 +100,10 @@ def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
                 ax.set_ylabel(run.names[j])
                 ax.set_xlim(sl.xs[0], sl.xs[-1])
                 ax.set_ylim(sl.ys[0], sl.ys[-1])
-                where = "" if len(run.names) == 2 else " (slice through the recommendation)"
-                ax.set_title(f"{what} of J_real, {title}{where}", fontsize=9)
+                ax.set_title(f"{what} of J_real, {title}", fontsize=9)
         axes[2 * r, 0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"{run.study.name}: posterior of the real cost (sim blue, real red, ★ recommendation)")
+    where = "" if len(run.names) == 2 else "; 2D slices through ★, trials projected"
+    fig.suptitle(f"{run.study.name}: posterior of the real cost (sim blue, real red, ★ recommendation{where})")
     fig.tight_layout()
     path = out_dir / "posterior.png"
     fig.savefig(path, dpi=80)

@@ -1,0 +1,72 @@
+"""The experiment's arithmetic: grid interpolation, the prior from the grids, and the targets' verdicts
+(the walking itself is exercised by `python -m simreal.report.experiment_cli`, too slow for a test)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from simreal.report.experiment import interpolator, prior_from_grids
+from simreal.report.experiment_targets import es_trials_to_reach, targets
+
+
+def _grid(f, axes, walk_std=0.0, falls=0):
+    mesh = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+    return {"axes": [a.tolist() for a in axes], "points": mesh.tolist(), "cost": [float(f(x)) for x in mesh],
+            "walk_std": [walk_std] * len(mesh), "falls": [falls] * len(mesh)}
+
+
+def test_interpolator_is_exact_for_a_plane_and_hits_grid_values() -> None:
+    axes = [np.linspace(0, 1.5, 7), np.linspace(0, 0.3, 5)]
+    grid = _grid(lambda x: 3.0 + 2.0 * x[0] - 5.0 * x[1], axes)
+    f = interpolator(grid)
+    x = np.array([[0.33, 0.07], [1.2, 0.29], [0.0, 0.0]])
+    assert f(x) == pytest.approx(3.0 + 2.0 * x[:, 0] - 5.0 * x[:, 1])
+    bumpy = _grid(lambda x: (x[0] - 0.7) ** 2 + 10 * x[1] ** 2, axes)
+    g = interpolator(bumpy)
+    assert g(np.array(bumpy["points"])) == pytest.approx(bumpy["cost"])
+
+
+def test_prior_from_grids_uses_means_spreads_and_repeat_noise() -> None:
+    axes = [np.linspace(0, 1, 4), np.linspace(0, 1, 3)]
+    sim = _grid(lambda x: 10 + 4 * x[0], axes, walk_std=1.2)
+    real = _grid(lambda x: 13 + 4 * x[0] + 2 * x[1], axes, walk_std=2.0)
+    p = prior_from_grids(sim, real, sim_repeats=4)
+    js, jr = np.array(sim["cost"]), np.array(real["cost"])
+    assert p["mean_sim"] == pytest.approx(js.mean()) and p["sigma_sim"] == pytest.approx(js.std())
+    assert p["mean_error"] == pytest.approx((jr - js).mean()) and p["sigma_error"] == pytest.approx((jr - js).std())
+    assert p["noise_sim"] == pytest.approx(1.2 / 2)  # a trial's mean over N = 4 repeats
+    assert p["noise_error"] == pytest.approx(math.sqrt(2.0**2 - 0.6**2))  # σ²_real = σ²_sim + σ²_ε
+
+
+def _set(mean, ci, stab=None, falls=0):
+    return {"mean": mean, "ci95": ci, "std": ci, "n": 10, "stability_mean": mean - 1 if stab is None else stab,
+            "falls": falls, "params": {}}
+
+
+def test_targets_verdicts_follow_the_walks() -> None:
+    ev = {"real_optimum": _set(20.0, 0.5), "expert": _set(25.0, 0.5, stab=24.0), "zero": _set(30.0, 0.8),
+          "sim_optimal": _set(23.0, 0.5), "mfes/0": _set(20.8, 0.4, stab=19.8), "mfes/1": _set(22.5, 0.6)}
+    trace_mfes = [{"real": 3, "j_real": 24.0}, {"real": 8, "j_real": 21.0}]
+    trace_es = [{"real": k, "j_real": 30.0 - k * 0.4} for k in range(1, 31)]  # reaches 21.42 at k = 22
+    runs = {("mfes", 0): {"real_trials": 8, "sim_trials": 40, "real_falls": 0, "sim_falls": 3, "trace": trace_mfes},
+            ("mfes", 1): {"real_trials": 12, "sim_trials": 30, "real_falls": 1, "sim_falls": 0, "trace": trace_mfes},
+            ("es_real", 0): {"real_trials": 30, "trace": trace_es},
+            ("random", 0): {"real_falls": 2}}
+    out = targets({"evaluation": ev}, runs, dim=2)
+    s0, s1 = out["mfes"]
+    assert s0["within_5pct_of_optimum"] and not s1["within_5pct_of_optimum"]  # 20.8 ≤ 21 < 22.5
+    assert s0["better_than_expert_beyond_ci"] and s0["better_than_sim_optimal_beyond_ci"]  # 4.2 > 0.9, 2.2 > 0.9
+    assert s1["better_than_expert_beyond_ci"] and not s1["better_than_sim_optimal_beyond_ci"]  # 0.5 < 1.1
+    assert s0["improvement_over_expert_pct"] == pytest.approx(100 * (1 - 20.8 / 25.0))
+    assert s0["improvement_over_expert_no_penalty_pct"] == pytest.approx(100 * (1 - 19.8 / 24.0))
+    assert s0["es_real_trials_to_same_cost"] == es_trials_to_reach(trace_es, 21.0 * 1.02) == 22
+    assert s0["at_most_half_of_es"]  # 8 ≤ 11
+    assert "es_real_trials_to_same_cost" not in s1  # no real-only ES run with seed 1
+    assert out["range_zero_to_optimum_pct"] == pytest.approx(100 * (1 - 20 / 30))
+    assert out["most_possible_over_expert_pct"] == pytest.approx(20.0)
+    assert out["sim_optimal_over_optimum_pct"] == pytest.approx(15.0) and out["gap_matters"]
+    assert out["random_search_falls"] == {"random/0": 2} and out["mfes_real_falls"] == 1
+    assert out["seeds_within_5pct_of_optimum"] == "1/2"
+    assert es_trials_to_reach(trace_es, 10.0) is None
