@@ -38,6 +38,15 @@ def test_reg_write_waits_for_action():
     assert _statuses(bus, p1.build_packet(4, p1.ACTION))[0].error & 0x40  # nothing registered
 
 
+def test_a_renumbered_servo_answers_under_its_new_id():
+    bus = robot_bus()
+    # the status already carries the new ID (the e-manual's example: ID 1 → 0, status FF FF 00 02 00 FD)
+    assert _statuses(bus, p1.write(5, reg.MX_ID, [50]))[0].id == 50
+    assert _statuses(bus, p1.ping(5)) == []
+    assert _statuses(bus, p1.ping(50))[0].id == 50
+    assert bus.servo(5).id == 50  # the physics side still knows it as joint 5's servo
+
+
 def test_overload_alarm_is_reported_in_every_status():
     bus = robot_bus()
     bus.servo(13).alarm = 0x20
@@ -106,3 +115,22 @@ def test_fake_robot_removes_its_link_on_a_clean_stop(fake_robot_factory):
     out = fake.stop()
     assert "fake robot stopped" in out
     assert not os.path.lexists(fake.link)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.one_of(st.binary(max_size=40),
+                          st.builds(lambda i, c, p: p1.build_packet(i, c, p), st.sampled_from([1, 2, 200, 254, 9]),
+                                    st.sampled_from([1, 2, 3, 4, 5, 6, 0x83, 0x92, 0x55]),
+                                    st.binary(max_size=12))), max_size=8))
+def test_the_bus_survives_any_input_and_answers_only_well_formed_statuses(chunks):
+    bus = robot_bus()
+    for chunk in chunks:
+        for delay, reply in bus.handle(chunk):
+            assert delay >= 0
+            status = p1.parse_packet(reply)  # a complete, checksum-valid packet
+            assert status.id in bus.devices  # by current ID: a WRITE to address 3 may renumber
+    assert all(0 <= bus.servo(i).u16(reg.MX_GOAL_POSITION) <= 4095 for i in range(1, 21))

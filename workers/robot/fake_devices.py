@@ -233,7 +233,7 @@ class FakeBus:
     """
 
     def __init__(self, devices: list[Device]) -> None:
-        self.devices = {d.id: d for d in devices}
+        self._by_start_id = {d.id: d for d in devices}  # the physics side's handle on each device
         self.lock = threading.RLock()
         self.parser = p1.StreamParser(on_checksum_error=self._checksum_error)
         self._bad: list[int] = []
@@ -253,10 +253,16 @@ class FakeBus:
                 replies += self._dispatch(packet)
         return replies
 
+    @property
+    def devices(self) -> dict[int, Device]:
+        """Devices by their *current* ID (a WRITE to address 3 renumbers a device, as on the real bus)."""
+        return {d.id: d for d in self._by_start_id.values()}
+
     def _checksum_error(self, device_id: int) -> None:
         self._bad.append(device_id)
 
     def _dispatch(self, packet: p1.Packet) -> list[tuple[float, bytes]]:
+        devices = self.devices
         if packet.id == p1.BROADCAST_ID:
             if packet.code == p1.SYNC_WRITE:
                 try:
@@ -264,15 +270,15 @@ class FakeBus:
                 except p1.ProtocolError:
                     return []
                 for device_id, values in data.items():
-                    if device_id in self.devices:
-                        self.devices[device_id].write(address, values)
+                    if device_id in devices:
+                        devices[device_id].write(address, values)
                 return []
             if packet.code == p1.BULK_READ:
                 return self._bulk_read(packet)
-            for device in self.devices.values():  # broadcast WRITE, ACTION, ...: executed, never answered
+            for device in devices.values():  # broadcast WRITE, ACTION, ...: executed, never answered
                 device.execute(packet)
             return []
-        device = self.devices.get(packet.id)
+        device = devices.get(packet.id)
         if device is None:
             return []
         error, data = device.execute(packet)
@@ -287,8 +293,9 @@ class FakeBus:
         except p1.ProtocolError:
             return []
         replies = []
+        devices = self.devices
         for device_id, address, length in requests:
-            device = self.devices.get(device_id)
+            device = devices.get(device_id)
             if device is None:
                 break  # the next device waits for this one's status, which never comes
             if device.status_level < 1:
@@ -303,10 +310,11 @@ class FakeBus:
 
     @property
     def cm730(self) -> Cm730:
-        return self.devices[reg.CM730_ID]  # type: ignore[return-value]
+        return self._by_start_id[reg.CM730_ID]  # type: ignore[return-value]
 
     def servo(self, servo_id: int) -> MxServo:
-        return self.devices[servo_id]  # type: ignore[return-value]
+        """The servo that had `servo_id` when the bus was built (the joint it drives)."""
+        return self._by_start_id[servo_id]  # type: ignore[return-value]
 
 
 def robot_bus(cm_map: reg.Cm730Map = reg.CUSTOM_CM730, return_delay: int = 0) -> FakeBus:

@@ -4,7 +4,7 @@ Measured on this 2-core machine under a load average of ≈ 5: a plain `sleep`-p
 jitter of ≈ 3 ms, the same loop under SCHED_FIFO ≈ 0.08 ms. The robot PC's own software runs its loop at
 real-time priority for the same reason. Only the calling thread is changed (Linux applies the policy
 per thread), so Zenoh's threads, created earlier, keep the normal policy. Without the privilege
-(CAP_SYS_NICE) this is a no-op that says so.
+(CAP_SYS_NICE), or with SIMREAL_NO_REALTIME=1 in the environment, this is a no-op that says so.
 """
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ DEFAULT_PRIORITY = 20  # of 1..99: below the kernel's threaded IRQs (50), above 
 
 def enter_realtime(priority: int = DEFAULT_PRIORITY) -> tuple[bool, str]:
     """Switch the calling thread to SCHED_FIFO at `priority`; (ok, message)."""
+    if os.environ.get("SIMREAL_NO_REALTIME", "") not in ("", "0"):
+        return False, "real-time scheduling off (SIMREAL_NO_REALTIME)"
     if not hasattr(os, "sched_setscheduler"):
         return False, "real-time scheduling not available on this platform"
     try:
