@@ -39,6 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=1, help="processes for the sim repeats")
     parser.add_argument("--gui", action="store_true", help="watch the sim trial in PyBullet's viewer (J = 1)")
     parser.add_argument("--json", action="store_true", help="print the whole result as JSON")
+    parser.add_argument("--trace", metavar="FILE",
+                        help="write each sim repeat's trace (t, phase, fused pitch/roll, deviations, e_P) as JSON")
     parser.add_argument("--port", help="serial port of the robot (--fidelity real)")
     parser.add_argument("--baud", type=int, default=1_000_000)
     parser.add_argument("--no-confirm", action="store_true", help="do not ask the operator before walking")
@@ -84,7 +86,12 @@ def run(args: argparse.Namespace) -> int:
         from simreal.workers.sim.trial import run_sim_trial
 
         result = run_sim_trial(scenario, params, repeats=args.repeats, seed=args.seed, jobs=args.jobs,
-                               gui=args.gui)
+                               gui=args.gui, trace=bool(args.trace))
+        if args.trace:
+            traces = result.pop("traces")
+            with open(args.trace, "w") as f:
+                json.dump({"scenario": scenario.name, "params": params, "seeds": result["seeds"],
+                           "traces": traces}, f)
     if args.json:
         print(json.dumps(result, default=float))
     else:

@@ -69,3 +69,23 @@ def test_cancelling_a_trial_stops_its_repeats_and_the_runner_serves_the_next():
         assert seen and seen[-1] < 6
         again = pool.run(SHORT, PARAMS, repeats=2, seed=11)  # a fresh pool after the cancellation
     assert again["costs"] == run_sim_trial(SHORT, PARAMS, repeats=2, seed=11)["costs"]
+
+
+def test_trial_command_prints_json_and_rejects_bad_params(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "simreal.cli", "trial", "--scenario", "ankle2d"]
+    out = subprocess.run([*cmd, "--params", "ankle_tilt.p=0.5,ankle_tilt.d=0.1", "--seed", "4", "--json",
+                          "--trace", str(tmp_path / "trace.json")], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout)
+    assert KEYS <= set(result) and result["sim_seconds"] == pytest.approx(10.0)
+    trace = json.loads((tmp_path / "trace.json").read_text())
+    assert len(trace["traces"]) == 1 and len(trace["traces"][0]["pitch"]) == 1001
+    bad = subprocess.run([*cmd, "--params", "ankle_tilt.p=0.5,ankle_tilt.x=1"], capture_output=True, text=True,
+                         timeout=60)
+    assert bad.returncode == 2 and "no parameter 'ankle_tilt.x'" in bad.stderr
+    worse = subprocess.run([*cmd, "--params", "ankle_tilt.p=abc"], capture_output=True, text=True, timeout=60)
+    assert worse.returncode == 2 and "not a number" in worse.stderr
