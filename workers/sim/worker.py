@@ -3,12 +3,15 @@
 The assignment's `task["scenario"]` names the scenario (`SCENARIOS`); `task` may also carry
 `"sequence": {"on_spot_s": .., "forward_s": .., "forward_speed": ..}` to shorten or change the walk.
 Parameter names are checked against the scenario: an unknown or missing name fails the trial with a
-reason (the worker carries on, `serve` turns the exception into a failure). Progress is reported after
+reason (the worker carries on, `serve` turns the exception into a failure). The study's bounds should
+be the scenario's (`Scenario.bounds`): ν(x) is priced with the scenario's x_max, and a mismatch is
+logged. Progress is reported after
 each repeat. The pool of J processes lives as long as the worker.
 """
 from __future__ import annotations
 
 import dataclasses
+import logging
 from typing import Callable
 
 from simreal.broker.worker_loop import TrialContext, TrialFailed
@@ -16,6 +19,7 @@ from simreal.workers.gait.scenarios import SCENARIOS, Scenario, get_scenario
 from simreal.workers.sim.trial import SimTrialRunner
 
 SEQUENCE_KEYS = ("on_spot_s", "forward_s", "forward_speed")
+log = logging.getLogger("simreal.worker.sim")
 
 
 def scenario_for_task(task: dict, default: str | None = None) -> Scenario:
@@ -46,6 +50,10 @@ def make_evaluate(runner: SimTrialRunner, default_scenario: str | None = None,
             params = scenario.validate(ctx.params)
         except ValueError as exc:
             raise TrialFailed(str(exc)) from None
+        if ctx.bounds and {k: tuple(v) for k, v in ctx.bounds.items()} != scenario.bounds:
+            # ν(x) uses the scenario's x_max; a study with other bounds still runs, but say so once
+            log.warning("study %s bounds %s differ from scenario %s bounds %s (ν uses the scenario's)",
+                        ctx.study, ctx.bounds, scenario.name, scenario.bounds)
         ctx.progress(0.0, f"{scenario.name}: 0/{ctx.repeats} repeats")
 
         def progress(done: int, total: int) -> None:
