@@ -51,7 +51,7 @@ def make_evaluate(runner: SimTrialRunner, default_scenario: str | None = None,
         except ValueError as exc:
             raise TrialFailed(str(exc)) from None
         if ctx.bounds and {k: tuple(v) for k, v in ctx.bounds.items()} != scenario.bounds:
-            # ν(x) uses the scenario's x_max; a study with other bounds still runs, but say so once
+            # ν(x) uses the scenario's x_max; a study with other bounds still runs, but say so
             log.warning("study %s bounds %s differ from scenario %s bounds %s (ν uses the scenario's)",
                         ctx.study, ctx.bounds, scenario.name, scenario.bounds)
         ctx.progress(0.0, f"{scenario.name}: 0/{ctx.repeats} repeats")
