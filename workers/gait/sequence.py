@@ -4,14 +4,18 @@ for `forward_s`; the velocity command at time t is
     v(t) = (0, 0, 0)                  for t < on_spot_s
     v(t) = (forward_speed, 0, 0)      for on_spot_s ≤ t < on_spot_s + forward_s
 
-The gait's acceleration limit smooths the step change. The paper walked at 0.3 m/s; our model's
-shipped default `DEFAULT_FORWARD_SPEED` is the fastest it sustains reliably (see the report / README).
+The gait's acceleration limit smooths the step change. The paper walked at 0.3 m/s. Our model's shipped
+default `DEFAULT_FORWARD_SPEED` is the fastest it sustains reliably, measured open loop with the default
+noise and pushes: no fall in 10–20 seeds at the study numerics (5 ms, 30 solver iterations) *and* at the
+two finer ones (5 ms / 50, 2.5 ms / 50), so that the walk does not hinge on the solver's numerical
+damping. 0.30 m/s passes (10/10 at each); 0.35 fell 1/6 at 2.5 ms / 50 and 0.40 fell 1/6 at 5 ms / 50
+and 4/6 at 2.5 ms / 50, although at the study numerics alone 0.45 walked 20/20 and 0.55 6/6.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-DEFAULT_FORWARD_SPEED = 0.4  # m/s; the fastest that walked 30/30 seeds open loop (0.45: 1/10 fell)
+DEFAULT_FORWARD_SPEED = 0.3  # m/s; measured as above (= the paper's speed)
 DEFAULT_ON_SPOT_S = 3.0
 DEFAULT_FORWARD_S = 7.0
 
