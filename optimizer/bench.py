@@ -154,6 +154,7 @@ def run(args: argparse.Namespace) -> int:
         summary["efficiency"] = {
             fn: {"budget": s["budget"],
                  "mfes_beats_both": s.get("mfes_beats_both"),
+                 "regret_floor": s.get("regret_floor"),
                  "median_regret_at": s.get("median_regret_at"),
                  "mean_log10_regret_10_to_100pct": s.get("mean_log10_regret_10_to_100pct"),
                  **{m: {k: v[k] for k in ("seeds", "final_median", "final_q25", "final_q75",

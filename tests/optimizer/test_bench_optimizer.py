@@ -53,6 +53,9 @@ def test_verdict_needs_mfes_no_worse_at_every_checkpoint():
 
     grid = np.linspace(0, 1, 101)
     good = {"mfes": method(10 ** (-4 * grid)), "sfes": method(10 ** (-2 * grid)), "random": method(np.ones(101))}
-    assert verdict(good)["mfes_beats_both"]
+    assert verdict(good, 1e-6)["mfes_beats_both"]
     late = dict(good, mfes=method(np.where(grid < 0.3, 2.0, 1e-6)))  # worse than sfes at 25 %
-    assert not verdict(late)["mfes_beats_both"]
+    assert not verdict(late, 1e-6)["mfes_beats_both"]
+    tie = dict(good, sfes=method(np.minimum(10 ** (-2 * grid), good["mfes"]["median"])))
+    assert not verdict(tie, 1e-6)["mfes_beats_both"]
+    assert verdict(tie, 0.5)["mfes_beats_both"] is False  # ties everywhere and no better on average
