@@ -56,3 +56,17 @@ def test_simreal_trial_fidelity_real_against_the_fake_robot(fake_robot_factory):
     assert result["sim_seconds"] == pytest.approx(get_scenario("ankle2d").sequence.duration, abs=0.02) or result["fell"]
     assert result["wall_seconds"] >= result["sim_seconds"]  # real time
     assert result["distance_m"] is None  # the robot does not know where it is
+
+
+def test_trace_has_the_estimate_and_the_truth_and_they_agree():
+    """Through IMU registers and the attitude filter, the controller's fused pitch/roll track the
+    emulated body's true ones (the gap's IMU noise and the walking accelerations make them differ)."""
+    import numpy as np
+
+    out = evaluate_direct(SHORT, {"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.0}, seed=0, trace=True)
+    tr = {k: np.asarray(v) for k, v in out["trace"].items()}
+    assert len(tr["true_pitch"]) == len(tr["pitch"]) == len(tr["t"])
+    for plane in ("pitch", "roll"):
+        err = tr[plane] - tr[f"true_{plane}"]
+        assert np.abs(err).max() < 0.06, plane
+        assert np.std(tr[plane]) > 2 * np.std(err)  # the estimate carries the motion, not just noise

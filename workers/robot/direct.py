@@ -65,7 +65,9 @@ def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: Real
 
     Returns the fields of a sim trial: cost, costs, fell, stability, penalty, distance_m (from the
     emulation's ground truth), sim_seconds, wall_seconds (and fall_reason); with trace=True also
-    "trace": the controller's per-cycle trace as lists (for phase plots).
+    "trace": the controller's per-cycle trace as lists (for phase plots), plus "true_pitch" and
+    "true_roll": the emulated body's true fused angles at each cycle (the controller sees the attitude
+    filter's estimate).
     """
     from simreal.workers.gait.open_loop import OpenLoopGait
     from simreal.workers.gait.scenarios import get_scenario
@@ -80,7 +82,10 @@ def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: Real
         plant = SerialPlant(driver, safe_state=safe_state, clock=EmulatedClock(robot),
                             start_pose=OpenLoopGait(scenario.gait_config()).halt_positions())
         start = robot.state.extra.get("base_position")
-        result = run_walk(plant, scenario, params, seed=seed, trace=trace)
+        truth = _TruthRecorder(robot) if trace else None
+        result = run_walk(plant, scenario, params, seed=seed, trace=trace, should_stop=truth)
+        if truth is not None and len(truth.pitch) < len(result.trace.get("t", ())):
+            truth()  # the walk's last cycle is traced but not polled (after a fall: the crouched body)
         end = robot.state.extra.get("base_position")
     finally:
         robot.close()
@@ -88,7 +93,29 @@ def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: Real
     out["distance_m"] = None if start is None or end is None else float(end[0] - start[0])
     if trace:
         out["trace"] = {k: v.tolist() for k, v in result.trace.items()}
+        out["trace"].update(truth.as_lists())  # the emulation's true fused angles beside the estimate
     return out
+
+
+class _TruthRecorder:
+    """Polled by `run_walk` once per cycle (as `should_stop`): records the body's true fused pitch and
+    roll, which the robot itself can only estimate. Never asks the walk to stop."""
+
+    def __init__(self, robot: EmulatedRobot) -> None:
+        self.robot = robot
+        self.pitch: list[float] = []
+        self.roll: list[float] = []
+
+    def __call__(self) -> bool:
+        from simreal.workers.gait.fused import fused_angles
+
+        f = fused_angles(self.robot.state.orientation)
+        self.pitch.append(float(f.pitch))
+        self.roll.append(float(f.roll))
+        return False
+
+    def as_lists(self) -> dict[str, list[float]]:
+        return {"true_pitch": self.pitch, "true_roll": self.roll}
 
 
 def trial_fields(result) -> dict:
