@@ -209,3 +209,13 @@ def test_withdraw_undoes_an_ask_that_is_not_run():
     assert opt.termination.values == [kept.gain]
     again = opt.ask(fidelity="real")  # the same state as before the withdrawn ask: the same point
     np.testing.assert_allclose(again.x, dropped.x)
+
+
+def test_cold_start_asks_from_the_prior_and_recommend_needs_no_data():
+    opt = _opt()
+    s = opt.ask()
+    assert np.isfinite(s.gain) and s.gain > 0 and s.fidelity in ("sim", "real")
+    x, mean, std = opt.recommend()
+    assert mean == pytest.approx(200.0 - 250.0) and std == pytest.approx(np.hypot(400.0, 400.0), rel=1e-6)
+    real_only = MultiFidelityEntropySearch([(0.0, 1.0)], {"real": 1.0}, n_starts=32)
+    assert real_only.ask().fidelity == "real"
