@@ -6,6 +6,14 @@ is ∝ positionGain / dt, and positionGain = `position_gain_per_s` · dt keeps i
 (REFERENCE.md §8). Torque (URDF effort, capped by `leg_torque_nm` / `arm_torque_nm`) and speed (servo
 no-load speed) are limited per joint.
 
+Numerics (fixed for a study: they are part of "the simulator"): a 5 ms step, 2 steps per control cycle,
+30 solver iterations. Physics is ≈ 97% of a trial and a step costs ≈ 100 µs of collision and contact
+work plus ≈ 3 µs per solver iteration, so the step length is what buys speed. Plant + open-loop gait in
+one process, median of 3 walks on the shared 2-core machine (load ≈ 6): 1 ms / 50 iterations 1.9× real
+time, 2 ms / 50 5.2×, 5 ms / 50 11.8×, 5 ms / 30 14.4× (≈ 18× at load ≈ 3.5). At 5 ms, 20 iterations are too few (the walk falls 10/10), 30 and 50 walk the default sequence
+alike (0/10 falls at 0.3 m/s, speed 0.285 / 0.274 m/s); 2.5 ms / 50 also (0/10, 0.289 m/s). The soles
+carry friction anchors (no creep) and torsional friction (no twisting on point contacts).
+
 The reality-gap knobs (`SimConfig`) model the simulator's intrinsic error and the robot engineer's fake
 robot: masses and the trunk's CoM (baked into the generated URDF), friction, servo compliance, backlash,
 command latency, orientation / gyro noise and bias, encoder quantization, ground tilt, pushes and a
