@@ -1,7 +1,6 @@
 """The generated URDF: joint layout, dimensions, masses, inertias and limits as loaded by PyBullet."""
 import xml.etree.ElementTree as ET
 
-import numpy as np
 import pybullet as p
 import pytest
 

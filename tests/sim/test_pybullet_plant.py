@@ -45,7 +45,7 @@ def walk(seed: int, sim: SimConfig | None = None, sequence: WalkSequence | None 
                 "speed": forward[0] / (state.t - sequence.on_spot_s)}
 
 
-def stand(plant: PyBulletPlant, seconds: float, targets: np.ndarray, actions=None) -> list:
+def stand(plant: PyBulletPlant, seconds: float, targets: np.ndarray) -> list:
     states = []
     for _ in range(round(seconds / CONTROL_DT)):
         plant.write(JointCommand(targets))
