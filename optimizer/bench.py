@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dims", default="1,2,4", help="latency: comma-separated dimensions")
     parser.add_argument("--n-obs", default="10,30,100,300", help="latency: comma-separated numbers of observations")
     parser.add_argument("--repeats", type=int, default=5, help="latency: asks per setting (median)")
-    parser.add_argument("--quick", action="store_true", help="3 seeds, half budgets, 3 repeats")
+    parser.add_argument("--quick", action="store_true",
+                        help="3 seeds (full budgets, so the comparison keeps its meaning) and 3 latency repeats")
     parser.add_argument("--workers", type=int, default=2, help="processes for the efficiency runs")
     parser.add_argument("--out", default="bench_results/optimizer", help="directory for JSON and PNG results")
     parser.add_argument("--json", action="store_true", help="print only the JSON summary")
@@ -143,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
         raise SystemExit(f"unknown functions {unknown}: expected some of {sorted(FUNCTIONS)}")
     seeds, scale, repeats = args.seeds, args.budget_scale, args.repeats
     if args.quick:
-        seeds, scale, repeats = min(seeds, 3), scale * 0.5, min(repeats, 3)
+        seeds, repeats = min(seeds, 3), min(repeats, 3)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     summary: dict[str, Any] = {"blas_threads_per_process": 1, "cpu_count": os.cpu_count(), "plots": []}
