@@ -2,7 +2,7 @@
 
 A coarse 3×3 grid of full walks (3 s on the spot, then forward), 2 repeats per point. Measured with
 3 repeats (python -m simreal.workers.sim.landscape --grid ankle_tilt.p=0,0.5,1.5
---grid ankle_tilt.d=0,0.1,0.3): zero 31.0, best (0.5, 0.1) 18.7 (40% lower), P without D falls.
+--grid ankle_tilt.d=0,0.1,0.3): zero 31.0, best (0.5, 0.1) 19.4 (37% lower), P 1.5 without D falls 3/3 (at 0.3 m/s).
 """
 from __future__ import annotations
 

@@ -13,20 +13,27 @@ Scenarios (the paper's two, "Scenarios"):
 Both study the sagittal plane: J = ∫|e_P,pitch| dt + ν(x).
 
 How the studies were made meaningful (REFERENCE.md §8's known difficulty; figures measured with
-`python -m simreal.workers.sim.landscape`, full 10 s walks at the gait's default 0.4 m/s, 3 repeats):
-- A systematic error to correct: the open-loop walk leans forward (mean fused pitch ≈ 0.035 rad) while
-  the expected pitch is upright (0), so zero gains walk but accumulate S ≈ 31; a constant 0.04 rad
-  of ankle tilt alone straightens the walk, so a gain that holds it there without oscillating wins.
+`python -m simreal.workers.sim.landscape`, full 10 s walks at the gait's default 0.3 m/s, 3 repeats,
+seed 1):
+- A systematic error to correct: the open-loop walk leans forward (mean fused pitch ≈ 0.03 rad while
+  walking forward) while the expected pitch is upright (0), so zero gains walk but accumulate S ≈ 31;
+  a constant 0.04 rad of ankle tilt alone straightens the walk, so a gain that holds it there without
+  oscillating wins.
 - D from the filtered signal: the slope of an 8-sample (80 ms) line of best fit over the mean-filtered
-  deviation. A longer window (20 samples) lags the ≈ 1.2 Hz trunk oscillation so much that every D
-  made things worse; with 8 samples D damps what P excites: P = 0.5 alone falls 3/3, P = 0.5 with
-  D = 0.1 is the best grid point (18.7, 40% below zero gains).
+  deviation. A 20-sample window lagged the ≈ 1.2 Hz trunk oscillation so much that every D made
+  things worse; with 8 samples D damps what P excites: P alone oscillates (P 0.5 → 53) or falls
+  (P 0.75 → 2/3, P 1.5 → 3/3), P 0.75 with D 0.2 is the grid's best (17.3, 44% below zero gains).
 - Ankle tilt limited to ±0.08 rad: beyond ≈ 0.1 rad toe-down the heel lifts and more tilt tips the
-  robot forward (a runaway, not an oscillation); the limit keeps large gains dangerous (P = 1.5 with
-  D = 0 falls 3/3) but lets D-damped gains work.
+  robot forward (a runaway, not an oscillation; standing with 0.25 rad of tilt topples it); the limit
+  keeps large P gains dangerous but lets D-damped gains work.
 - The lateral plane is held by a fixed hip-roll P gain of 0.3 (roll std 0.042 → 0.037 rad, fewer
   lateral falls at large sagittal gains); it is not studied.
 - Deadband r_P = 0.01 rad: the 0.004 rad sensor noise and its 0.003 rad bias stay inside it.
+- Bounds x_max = (1.5, 0.3): the penalty ν (λ = 0.75) starts to bite above P ≈ 1 and makes the
+  low-S corner (P 1.5, D 0.2: S 14.7, J 21.5) worse than the interior optimum.
+- arm_ankle4d: the arms are light (2 × 0.49 kg of 6.5 kg) and arm swing barely moves the pitch here:
+  at the ankle optimum arm P 0.5 → 16.4 vs 16.5 without, arm D only hurts (D 0.6 → 25.8), arm P 3
+  is priced by ν (24.9). The 4D study's interior optimum lies in the ankle gains, with small arm P.
 """
 from __future__ import annotations
 
@@ -180,10 +187,10 @@ ANKLE2D = Scenario(
     description="P and D gains of the ankle-tilt corrective action (sagittal), lateral plane held by fixed gains",
     parameters=(ANKLE_TILT_P, ANKLE_TILT_D),
     plane="pitch",
-    expert={"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.05},
-    expert_doc=_EXPERT_DOC + " Measured (seed 0): P 0 → 34.7, 0.1 → 36.3, 0.2 → 42.9, 0.4 → 37.8, "
-    "0.8 fell; at P 0.2: D 0.025 → 27.2, 0.05 → 25.5 (< 10% better: stop). Over 5 repeats (seed 1) the "
-    "expert costs 23.6, zero gains 31.7, the grid's best (0.5, 0.1) 19.5.",
+    expert={"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05},
+    expert_doc=_EXPERT_DOC + " Measured (seed 0): P 0 → 38.2, 0.1 → 39.3, 0.2 → 40.2, 0.4 fell "
+    "(so P 0.1); at P 0.1: D 0.025 → 32.5 (17% better), 0.05 → 32.1 (1%: stop). Over 5 repeats (seed 1) "
+    "the expert costs 29.3, zero gains 31.7, the grid's best (0.75, 0.2) 17.9 (39% below the expert).",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,
@@ -194,10 +201,9 @@ ARM_ANKLE4D = Scenario(
     description="P and D gains of the arm-swing and ankle-tilt corrective actions (sagittal)",
     parameters=(ARM_SWING_P, ARM_SWING_D, ANKLE_TILT_P, ANKLE_TILT_D),
     plane="pitch",
-    expert={"arm_swing.p": 0.1, "arm_swing.d": 0.0, "ankle_tilt.p": 0.2, "ankle_tilt.d": 0.05},
-    expert_doc=_EXPERT_DOC + " Ankle gains from ankle2d's expert; then at them (seed 0): arm P 0 → 25.4, "
-    "0.1 → 25.4 (< 10%: stop, keep 0.1); arm D 0.025 → 26.0 (worse: keep 0). Measured arm gains "
-    "barely help in this model (at the ankle optimum arm P 1.5 → 20.7 vs 19.1 without, arm P 3 falls).",
+    expert={"arm_swing.p": 0.1, "arm_swing.d": 0.0, "ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05},
+    expert_doc=_EXPERT_DOC + " Ankle gains from ankle2d's expert; then at them (seed 0): arm P 0 → 32.1, "
+    "0.1 → 31.9 (< 10%: stop, keep 0.1); arm D 0.025 → 32.1 (worse: keep 0).",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,
