@@ -50,7 +50,13 @@ def _gait_section(doc: Document, run: RunData, rec: dict[str, Any] | None, walks
     from simreal.report.table import evaluation_table, improvement_table
     from simreal.workers.sim.worker import scenario_for_task
 
-    scenario = scenario_for_task(run.study.task)
+    from simreal.broker.worker_loop import TrialFailed
+    from simreal.report.run_data import RunError
+
+    try:
+        scenario = scenario_for_task(run.study.task)
+    except TrialFailed as exc:  # the study names a scenario this simreal does not know
+        raise RunError(f"{run.run_dir / 'study.toml'}: {exc}") from None
     doc.heading("Evaluation on the fake robot")
     if rec is None:
         doc.text("No recommendation yet: nothing to evaluate.")
