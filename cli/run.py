@@ -134,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     from simreal.broker.client import Client
     from simreal.cli.progress import Display
     from simreal.optimizer.daemon import OptimizerDaemon
+    from simreal.optimizer.threads import limit_blas_threads
 
     if args.sim_workers < 0:
         print("error: --sim-workers must be ≥ 0", file=sys.stderr)
@@ -154,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
     connect = f"tcp/127.0.0.1:{args.port}"
     print(f"simreal run: {study.name} in {out} ({'resuming' if resuming else 'new'}); broker at {connect}; "
           f"logs in {logs}", flush=True)
+    limit_blas_threads(1)  # the daemon runs here: small matrices, one BLAS thread is faster (threads.py)
     stop = stop_on_signals()
     procs = Processes(logs)
     display = Display(interval=1.0) if not args.no_display else Display(stream=_NonTTY(sys.stdout))

@@ -21,6 +21,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.client import Client
     from simreal.optimizer.daemon import OptimizerDaemon
+    from simreal.optimizer.threads import limit_blas_threads
     from simreal.studies import StudyError, load_study
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
@@ -30,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     except StudyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
         daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=args.out)
