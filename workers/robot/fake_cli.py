@@ -18,6 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CM730 register map to emulate (default: the robot's custom firmware)")
     parser.add_argument("--backend", choices=("pybullet", "simple"), default="pybullet",
                         help="physics: PyBullet with the gap (default) or a simple servo model (protocol tests)")
+    parser.add_argument("--wire-baud", type=int, default=1_000_000,
+                        help="answer as late as the bytes take at this baud rate on the real bus (0: at once)")
     parser.add_argument("--no-realtime", action="store_true",
                         help="do not ask for SCHED_FIFO for the real-time loop")
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
@@ -28,6 +30,9 @@ def run(args: argparse.Namespace) -> int:
     from simreal.workers.robot.fake_robot import FakeRobotServer
     from simreal.workers.robot.gap import load_gap
 
+    if args.wire_baud < 0:
+        print("fake-robot: --wire-baud must be ≥ 0", file=sys.stderr)
+        return 2
     try:
         gap = load_gap(args.gap)
     except ValueError as exc:
@@ -35,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     robot = build_robot(args.backend, gap, args.seed, reg.CM730_MAPS[args.cm730], separate_process=True,
                         realtime=not args.no_realtime)
-    server = FakeRobotServer(robot, args.link)
+    server = FakeRobotServer(robot, args.link, wire_baud=args.wire_baud)
 
     def _stop(signum, frame):  # noqa: ARG001
         server.stop.set()

@@ -44,8 +44,9 @@ def make_link(link: str, target: str) -> None:
 
 
 class FakeRobotServer:
-    def __init__(self, robot: EmulatedRobot, link: str) -> None:
+    def __init__(self, robot: EmulatedRobot, link: str, wire_baud: int = 1_000_000) -> None:
         self.robot = robot
+        self.wire_baud = wire_baud  # 0: answer at once; else as late as the bytes take on the real bus
         self.link = link
         self.stats = ServerStats()
         self.stop = threading.Event()
@@ -56,13 +57,22 @@ class FakeRobotServer:
         make_link(link, self.slave_name)
 
     def _answer(self, data: bytes) -> None:
+        """Answer what arrived. The replies go out together after the time the request and the replies
+        take on the real bus (10 bits per byte at `wire_baud`) plus the devices' return delays: the
+        host sees the real bus's round trip, at the price of one sleep per request."""
         self.stats.bytes_in += len(data)
-        for delay, reply in self.robot.bus.handle(data):
-            if delay > 0:
-                _sleep_precise(delay)
-            self._write_all(reply)
-            self.stats.bytes_out += len(reply)
+        replies = self.robot.bus.handle(data)
         self.stats.requests = self.robot.bus.requests
+        if not replies:
+            return
+        wait = sum(delay for delay, _ in replies)
+        if self.wire_baud:
+            wait += (len(data) + sum(len(r) for _, r in replies)) * 10 / self.wire_baud
+        if wait > 0:
+            _sleep_precise(wait)
+        out = b"".join(r for _, r in replies)
+        self._write_all(out)
+        self.stats.bytes_out += len(out)
 
     def _write_all(self, data: bytes) -> None:
         view = memoryview(data)
@@ -137,9 +147,10 @@ class FakeRobotServer:
 
 
 def _sleep_precise(seconds: float) -> None:
-    """Sleep for short return delays (tens of µs to ms) without the scheduler's coarse rounding."""
+    """Sleep for short delays (tens of µs to ms) without the scheduler's coarse rounding: sleep all but
+    the last 0.3 ms, spin the rest."""
     end = time.perf_counter() + seconds
-    if seconds > 0.002:
-        time.sleep(seconds - 0.001)
+    if seconds > 0.0005:
+        time.sleep(seconds - 0.0003)
     while time.perf_counter() < end:
         pass
