@@ -22,6 +22,7 @@ SUBCOMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("optimize",), "simreal.optimizer.daemon_cli", "run the MF-ES optimizer daemon for a study"),
     (("run",), "simreal.cli.run", "run a whole study on this machine (broker, workers, fake robot, optimizer)"),
     (("report",), "simreal.cli.report", "write the Markdown report and plots of a run"),
+    (("experiment",), "simreal.report.experiment_cli", "reproduce the paper's comparison against the fake robot"),
     (("bench", "broker"), "simreal.broker.bench", "benchmark the broker's round trip"),
     (("bench", "optimizer"), "simreal.optimizer.bench", "benchmark MF-ES sample efficiency and latency"),
     (("bench", "sim"), "simreal.workers.sim.bench", "benchmark the simulation's speed"),
@@ -34,7 +35,9 @@ def _available(module: str) -> bool:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="simreal", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="simreal", description="Tune a robot controller by Multi-Fidelity Entropy Search over parallel "
+        "simulations and a real robot. `simreal run` does a whole study on this machine.")
     top = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     groups: dict[str, argparse._SubParsersAction] = {}
     for words, module, help_text in SUBCOMMANDS:
