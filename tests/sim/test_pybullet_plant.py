@@ -1,5 +1,6 @@
 """The PyBullet plant: standing, the open-loop walk of the default sequence, determinism, the gap knobs."""
 import dataclasses
+import sys
 
 import numpy as np
 import pybullet as p
@@ -245,3 +246,10 @@ def test_gyro_is_the_body_rate():
         world_rate = np.array(p.getBaseVelocity(plant.body, physicsClientId=plant.client)[1])
     assert state.gyro == pytest.approx(rotate(state.extra["true_orientation"], world_rate, inverse=True),
                                        abs=1e-12)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="X display check is Linux-only")
+def test_gui_without_a_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="display"):
+        PyBulletPlant(gui=True)

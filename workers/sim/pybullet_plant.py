@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -145,6 +146,9 @@ class PyBulletPlant:
                                   else np.asarray(initial_positions, dtype=float).copy())
         if self.initial_positions.shape != (N_JOINTS,):
             raise ValueError(f"initial_positions must have shape ({N_JOINTS},)")
+        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+            # PyBullet's GUI would end the whole process ("cannot connect to X server")
+            raise RuntimeError("the PyBullet GUI needs a display (DISPLAY is not set); run without --gui")
         self._dir = tempfile.mkdtemp(prefix="simreal_urdf_")
         self._urdf = os.path.join(self._dir, "robot.urdf")
         with open(self._urdf, "w") as f:
