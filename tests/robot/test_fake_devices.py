@@ -64,7 +64,10 @@ def test_power_write_resets_the_world_and_holds_until_torque():
     assert robot.bus.servo(1).u16(reg.MX_PRESENT_POSITION) != 2048
     resets = robot.resets
     robot.bus.handle(p1.write(reg.CM730_ID, reg.CUSTOM_CM730.dxl_power, [1]))
+    assert _statuses(robot.bus, p1.ping(1)) == []  # booting servos are silent until the reset is done
+    assert _statuses(robot.bus, p1.ping(reg.CM730_ID))  # the board itself answers
     robot.tick()
+    assert _statuses(robot.bus, p1.ping(1))
     assert robot.resets == resets + 1
     assert robot.held and not robot.bus.servo(1).torque_enabled  # power-on: torque off
     assert robot.bus.servo(1).u16(reg.MX_PRESENT_POSITION) == 2048

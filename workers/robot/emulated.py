@@ -10,8 +10,9 @@ Each `tick()` (REFERENCE.md §7, §8):
 
 Power: writing 1 to the CM730's Dynamixel-power register is the emulation's "the operator has stood the
 robot up": the world is reset to its start pose, the servos come up as after power-on (torque off, goal =
-present position), and the robot is held (physics paused) until the host enables torque. On a real robot
-the same write is harmless when the power is on already, so the worker's code is the same for both.
+present position), and the robot is held (physics paused) until the host enables torque. Until the reset
+is done the servos are silent, as booting servos are. On a real robot the same write is harmless when
+the power is on already, so the worker's code is the same for both.
 """
 from __future__ import annotations
 
@@ -110,6 +111,8 @@ class EmulatedRobot:
         power = self.bus.cm730.map.dxl_power
         if address <= power < address + len(data) and data[power - address] == 1:
             self._reset_requested = True
+            for sid in SERVO_IDS:  # the servos boot: silent until the world is back at its start
+                self.bus.servo(sid).powered = False
 
     def _apply_reset(self, state: BodyState | None = None) -> None:
         """Power-on: the world at its start pose (`state`, or a synchronous backend reset)."""
@@ -125,6 +128,8 @@ class EmulatedRobot:
                 servo.set_present(int(tick))
             self.bus.cm730.table[self.bus.cm730.map.dxl_power] = 1
             self._write_imu(self.state)
+            for sid in SERVO_IDS:
+                self.bus.servo(sid).powered = True
             self.held = True
             self.resets += 1
 

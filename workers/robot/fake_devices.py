@@ -40,6 +40,7 @@ class Device:
         self.alarm = 0  # persistent error bits (e.g. overload), reported in every status
         self.registered: tuple[int, bytes] | None = None
         self.on_write: WriteHook | None = None
+        self.powered = True  # an unpowered (or still booting) device hears nothing and says nothing
 
     @property
     def id(self) -> int:
@@ -255,8 +256,9 @@ class FakeBus:
 
     @property
     def devices(self) -> dict[int, Device]:
-        """Devices by their *current* ID (a WRITE to address 3 renumbers a device, as on the real bus)."""
-        return {d.id: d for d in self._by_start_id.values()}
+        """Powered devices by their *current* ID (a WRITE to address 3 renumbers a device, as on the
+        real bus)."""
+        return {d.id: d for d in self._by_start_id.values() if d.powered}
 
     def _checksum_error(self, device_id: int) -> None:
         self._bad.append(device_id)

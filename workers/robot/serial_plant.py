@@ -84,6 +84,7 @@ class SerialPlant:
         ramp_s: float = 0.5,
         settle_s: float = 0.5,
         crouch_s: float = 1.0,
+        boot_s: float = 1.0,
         interrupt: threading.Event | None = None,
         record_cycles: bool = False,
     ) -> None:
@@ -102,6 +103,7 @@ class SerialPlant:
         self.imu_timeout_s = imu_timeout_s
         self.max_bad_cycles = max_bad_cycles
         self.ramp_s, self.settle_s, self.crouch_s = ramp_s, settle_s, crouch_s
+        self.boot_s = boot_s  # how long servos may stay silent after the power write
         self.interrupt = interrupt or threading.Event()
         self.interrupt_reason = "interrupted"
         self.stats = PlantStats(cycle_starts=[] if record_cycles else None)
@@ -133,12 +135,12 @@ class SerialPlant:
         now = self.clock.now()
         self._next = now + 2 * CONTROL_DT  # let the board bring the servos up
         self._last_imu = now
-        self._last_servo = {sid: now for sid in self.driver.servo_ids}
+        self._last_servo = {sid: now + self.boot_s for sid in self.driver.servo_ids}  # booting: silent
         self._bad_cycles = 0
         self._checksum_seen = self.driver.checksum_errors
         reading = self._cycle()
         while reading.imu_block is None or len(reading.positions) < len(self.driver.servo_ids):
-            reading = self._cycle()  # the watchdog ends this after imu_timeout_s
+            reading = self._cycle()  # the watchdog ends this (after boot_s + imu_timeout_s for servos)
         present = self._positions.copy()
         self.filter.reset(self.driver.map.acc_from_block(reading.imu_block))
         self.write(JointCommand(present, np.ones(N_JOINTS)))
