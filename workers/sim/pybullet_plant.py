@@ -9,8 +9,9 @@ no-load speed) are limited per joint.
 Numerics (fixed for a study: they are part of "the simulator"): a 5 ms step, 2 steps per control cycle,
 30 solver iterations. Physics is ≈ 97% of a trial and a step costs ≈ 100 µs of collision and contact
 work plus ≈ 3 µs per solver iteration, so the step length is what buys speed. Plant + open-loop gait in
-one process, median of 3 walks on the shared 2-core machine (load ≈ 6): 1 ms / 50 iterations 1.9× real
-time, 2 ms / 50 5.2×, 5 ms / 50 11.8×, 5 ms / 30 14.4× (≈ 18× at load ≈ 3.5). At 5 ms, 20 iterations are too few (the walk falls 10/10), 30 and 50 walk the default sequence
+one process, median of 3–5 ten-second walks (2-core machine, load ≈ 2): 1 ms / 50 iterations 4.7× real
+time, 2 ms / 50 8.6×, 5 ms / 50 18.8×, 5 ms / 30 21.2× (per cycle: write 360 µs, read 55 µs, gait
+55 µs). At 5 ms, 20 iterations are too few (the walk falls 10/10), 30 and 50 walk the default sequence
 alike (0/10 falls at 0.3 m/s, speed 0.285 / 0.274 m/s); 2.5 ms / 50 also (0/10, 0.289 m/s). The soles
 carry friction anchors (no creep) and torsional friction (no twisting on point contacts).
 
