@@ -253,3 +253,20 @@ def test_gui_without_a_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="display"):
         PyBulletPlant(gui=True)
+
+
+def test_bad_commands_are_refused_and_the_plant_carries_on():
+    with PyBulletPlant(SimConfig().without_noise()) as plant:
+        plant.reset()
+        q = plant.initial_positions.copy()
+        with pytest.raises(ValueError, match="shape"):
+            plant.write(JointCommand(q[:5]))
+        with pytest.raises(ValueError, match="shape"):
+            plant.write(JointCommand(q, np.ones(3)))
+        q_bad = q.copy()
+        q_bad[0] = np.nan
+        with pytest.raises(ValueError, match="non-finite"):
+            plant.write(JointCommand(q_bad))
+        assert plant.read().t == 0.0  # nothing was stepped
+        plant.write(JointCommand(q))
+        assert plant.read().t == pytest.approx(CONTROL_DT)

@@ -232,11 +232,14 @@ class PyBulletPlant:
         """Queue the command (latency), apply the due one and step the physics by CONTROL_DT."""
         if self._body < 0:
             raise RuntimeError("reset() the plant before writing to it")
-        if np.shape(command.positions) != (N_JOINTS,):
-            raise ValueError(f"command.positions must have shape ({N_JOINTS},)")
+        positions, stiffness = np.asarray(command.positions, float), np.asarray(command.stiffness, float)
+        if positions.shape != (N_JOINTS,) or stiffness.shape != (N_JOINTS,):
+            raise ValueError(f"command positions and stiffness must have shape ({N_JOINTS},), got "
+                             f"{positions.shape} and {stiffness.shape}")
+        if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(stiffness))):
+            raise ValueError("command has a non-finite joint target or stiffness")
         # copy: a caller may reuse and mutate its arrays while the command waits out the latency
-        self._queue.append(JointCommand(np.array(command.positions, dtype=float),
-                                        np.array(command.stiffness, dtype=float)))
+        self._queue.append(JointCommand(positions.copy(), stiffness.copy()))
         if len(self._queue) > self.sim.command_latency_cycles:
             self._apply(self._queue.pop(0))
         c = self._client
