@@ -3,10 +3,14 @@
 `os.openpty()` gives a master/slave pair; the slave is put in raw mode (no echo, no line discipline, no
 XON/XOFF: every byte value passes) and PATH becomes a symlink to it, so the robot worker opens PATH as it
 would open /dev/ttyUSB0. One thread does everything, in real time: it answers the host's packets as they
-arrive (after each device's return delay) and starts a physics step of the emulated robot every 10 ms
+arrive, as late as the real bus would (the bytes' time at 1 Mbps plus each device's return delay: a
+cycle's bulk read takes ≈ 2.6 ms on the wire), and starts a physics step of the emulated robot every 10 ms
 on an absolute schedule, so that the physics never runs faster or slower than the wall clock. With the
 PyBullet body the step runs in a child process (`physics_process`) and its result is written into the
 control tables when it arrives, so replies never wait for the physics.
+
+The direct evaluation (`direct.py`) runs the same robot without this server: it has neither the wire
+time nor the phase between the worker's and the emulation's 10 ms clocks (0–10 ms of extra latency).
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.

@@ -9,6 +9,12 @@ model). A gap that only added noise would give ε ≈ 0 and nothing to learn; th
 - lower foot friction,
 - an IMU with noise and bias, read through the attitude filter (the sim reads orientation directly).
 
+Measured (`python -m simreal.workers.robot.gap_grid --seeds 3`, ankle2d, 5 × 3 grid, 3 seeds, the gait
+of 13 Dec 14:20): ε is systematic in the D gain — where both stand, ε ≈ +2.4 at K_D = 0.1 and ≈ +5.2 at
+K_D = 0.2 for K_P ≥ 0.5 (the IMU-derived pitch rate is noisier and later than the simulator's), and
+ε ≈ −10 at small K_P with large K_D; the arg-min moves from (0.75, 0.2) in the sim to (0.75, 0.1) on the
+emulated robot. Mean ε −1.9, std 5.7 over the grid. Rerun it after changing the gait or this gap.
+
 Load a different gap from TOML with `load_gap(path)`: a flat table of the fields below, or the same under
 a `[gap]` table; unknown keys and wrong types are errors that name the key.
 """
