@@ -60,8 +60,8 @@ class GaitConfig:
     step_gain_x: float = 0.9  # rad of swing amplitude per m/s of forward speed (calibrated)
     step_gain_y: float = 0.5
     step_gain_yaw: float = 0.15
-    hip_swing: float = 0.06
-    hip_swing_phase: float = 0.4
+    hip_swing: float = 0.068  # with the phase: measured to keep the roll low at 1–5 ms steps alike
+    hip_swing_phase: float = 0.37
     lean_per_speed: float = 0.05
     arm_swing_per_speed: float = 0.5
     max_speed: tuple[float, float, float] = (0.6, 0.15, 0.6)

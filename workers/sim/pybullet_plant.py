@@ -11,9 +11,11 @@ Numerics (fixed for a study: they are part of "the simulator"): a 5 ms step, 2 s
 work plus ≈ 3 µs per solver iteration, so the step length is what buys speed. Plant + open-loop gait in
 one process, median of 3–5 ten-second walks (2-core machine, load ≈ 2): 1 ms / 50 iterations 4.7× real
 time, 2 ms / 50 8.6×, 5 ms / 50 18.8×, 5 ms / 30 21.2× (per cycle: write 360 µs, read 55 µs, gait
-55 µs). At 5 ms, 20 iterations are too few (the walk falls 10/10), 30 and 50 walk the default sequence
-alike (0/10 falls at 0.3 m/s, speed 0.285 / 0.274 m/s); 2.5 ms / 50 also (0/10, 0.289 m/s). The soles
-carry friction anchors (no creep) and torsional friction (no twisting on point contacts).
+55 µs). Behaviour (open-loop default walk at 0.3 m/s, default noise and pushes, 10 seeds): 5 ms / 30
+0 falls, 0.285 m/s, roll₉₉ 0.08 rad; 5 ms / 50 0 falls, 0.273 m/s, 0.09; 2.5 ms / 50 0 falls,
+0.285 m/s, 0.11; 1 ms / 50 1 fall (at 9.8 s), 0.315 m/s, 0.09. 20 iterations at 5 ms are too few (the
+walk falls 10/10). The soles carry friction anchors (no creep) and torsional friction (no twisting on
+point contacts).
 
 The reality-gap knobs (`SimConfig`) model the simulator's intrinsic error and the robot engineer's fake
 robot: masses and the trunk's CoM (baked into the generated URDF), friction, servo compliance, backlash,
