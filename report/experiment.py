@@ -43,7 +43,7 @@ class ExperimentConfig:
     sim_repeats: int = 3  # N per sim trial of MF-ES
     max_iterations: int = 80  # MF-ES iterations (sim + real)
     min_iterations: int = 20
-    threshold: float = 0.05  # the entropy criterion's threshold on the filtered E[ΔH]
+    threshold: float = 1e-3  # the entropy criterion's threshold on the filtered E[ΔH]
     max_real: int | None = None  # MF-ES real trials (default 25 in 2D, 35 in 4D)
     es_real_trials: int = 50  # real-only ES budget
     random_trials: int = 25  # the paper's random search budget
@@ -142,8 +142,9 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
     """Model settings "from initial experiments": the grids' means, spreads and repeat noise."""
     js, jr = np.asarray(sim["cost"]), np.asarray(real["cost"])
     eps = jr - js
-    noise_sim = float(np.median(sim["walk_std"])) / math.sqrt(sim_repeats)
-    noise_real = float(np.median(real["walk_std"]))
+    # pooled walk-to-walk spread (falls included: they are the noise a trial sees), a trial of N repeats
+    noise_sim = math.sqrt(float(np.mean(np.square(sim["walk_std"])))) / math.sqrt(sim_repeats)
+    noise_real = math.sqrt(float(np.mean(np.square(real["walk_std"]))))
     return {"mean_sim": float(js.mean()), "sigma_sim": float(max(js.std(), 1e-3)),
             "mean_error": float(eps.mean()), "sigma_error": float(max(eps.std(), 1e-3)),
             "noise_sim": max(noise_sim, 1e-3), "noise_error": float(max(math.sqrt(max(noise_real**2 - noise_sim**2, 0.0)), 1e-3))}

@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-repeats", type=int, default=3, help="repeats N per MF-ES sim trial (3)")
     parser.add_argument("--max-iterations", type=int, default=80, help="MF-ES iterations, sim + real (80)")
     parser.add_argument("--min-iterations", type=int, default=20)
+    parser.add_argument("--threshold", type=float, default=1e-3, help="entropy threshold of MF-ES's stopping rule")
     parser.add_argument("--max-real", type=int, default=None, help="MF-ES real trials (25 in 2D, 35 in 4D)")
     parser.add_argument("--es-real-trials", type=int, default=50, help="real-only ES budget (50)")
     parser.add_argument("--random-trials", type=int, default=25, help="random search real trials (25, the paper's)")
@@ -54,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = ExperimentConfig(scenario=args.scenario, seeds=tuple(range(args.seeds)), grid=grid,
                            grid_repeats=args.grid_repeats, sim_repeats=args.sim_repeats,
                            max_iterations=args.max_iterations, min_iterations=min(args.min_iterations, args.max_iterations),
-                           max_real=args.max_real, es_real_trials=args.es_real_trials,
+                           threshold=args.threshold, max_real=args.max_real, es_real_trials=args.es_real_trials,
                            random_trials=args.random_trials, eval_walks=args.walks,
                            jobs=args.jobs, methods=methods)
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
