@@ -119,3 +119,25 @@ def test_worker_waits_for_a_missing_port_and_leaves_on_stop(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         worker.on_ready()
     assert "waiting for the robot" in said[0]
+
+
+def test_a_broker_cancel_stops_the_walk_safely_and_reports_interrupted(fake_robot_factory):
+    """ctx.cancelled set mid-walk (the broker no longer wants the attempt): safe stop, TrialInterrupted,
+    and the worker asks for a reset before the next trial. The simple servo model stands in for the body."""
+    from simreal.broker.worker_loop import TrialInterrupted
+
+    fake = fake_robot_factory("--backend", "simple")
+    worker = RobotWorker(str(fake.link), confirm=False, safe_state="torque-off", realtime=False)
+    ctx = _ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0})
+    ctx.task = {"scenario": "ankle2d", "sequence": {"on_spot_s": 3.0, "forward_s": 0.0}}
+    threading.Timer(2.0, ctx.cancelled.set).start()  # ≈ 1 s of power-up, ramp and settle, then walking
+    t0 = time.monotonic()
+    with pytest.raises(TrialInterrupted, match="cancelled by the broker"):
+        worker.evaluate(ctx)
+    assert time.monotonic() - t0 < 2.5
+    assert worker.needs_reset and not worker.stop.is_set()  # a cancel does not end the worker
+    driver = Cm730Driver.open(str(fake.link), timeout=0.05)
+    try:
+        assert driver.read(13, 24, 1) == b"\x00"  # torque off: the safe state
+    finally:
+        driver.close()
