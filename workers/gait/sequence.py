@@ -6,10 +6,10 @@ for `forward_s`; the velocity command at time t is
 
 The gait's acceleration limit smooths the step change. The paper walked at 0.3 m/s. Our model's shipped
 default `DEFAULT_FORWARD_SPEED` is the fastest it sustains reliably, measured open loop with the default
-noise and pushes: no fall in 10–20 seeds at the study numerics (5 ms, 30 solver iterations) *and* at the
-two finer ones (5 ms / 50, 2.5 ms / 50), so that the walk does not hinge on the solver's numerical
-damping. 0.30 m/s passes (10/10 at each); 0.35 fell 1/6 at 2.5 ms / 50 and 0.40 fell 1/6 at 5 ms / 50
-and 4/6 at 2.5 ms / 50, although at the study numerics alone 0.45 walked 20/20 and 0.55 6/6.
+noise and pushes: no fall in 20 seeds at the study numerics (5 ms, 30 solver iterations) and none in 10
+at the finer 5 ms / 50 and 2.5 ms / 50 (1 ms / 50: 1 of 10, at 9.8 s), so that the walk does not hinge on
+the solver's numerical damping. At 0.35 m/s 2.5 ms / 50 fell 3/10 and 1 ms / 50 4/10, although the study
+numerics alone walked 0.35 10/10, 0.45 10/10 and 0.55 8/10.
 """
 from __future__ import annotations
 
