@@ -42,7 +42,15 @@ TWO_PI = 2.0 * np.pi
 
 @dataclass
 class GaitConfig:
-    """Gait parameters (angles rad, lengths m, speeds m/s or rad/s, frequency steps/s)."""
+    """Gait parameters (angles rad, lengths m, speeds m/s or rad/s, frequency steps/s).
+
+    Halt pose, frequency, double support and step height from REFERENCE.md §4 with the changes the
+    feasibility study needed (§8). Step-length calibration: the stance leg sweeps 2A·π/(2π − (φ_stop −
+    DS)) ≈ 1.575 A of leg angle per step, so v = 1.575 A f L suggests g_x = 1/(1.575 f L) ≈ 0.68 rad per
+    m/s (L = 0.39 m); that covered 72% of the command (0.214 m/s at 0.3, the feet slip and the trunk
+    lags). g_x = 0.9 covers 95%: measured 0.283 / 0.183 / 0.092 m/s at 0.3 / 0.2 / 0.1 m/s commanded
+    (over the 7 s forward phase including the acceleration ramp; 5 seeds each).
+    """
 
     frequency: float = 2.4
     double_support: float = 0.6
