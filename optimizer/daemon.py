@@ -104,6 +104,7 @@ class OptimizerDaemon:
     _recommendation: dict[str, Any] | None = field(init=False, default=None)
     _started: float = field(init=False, default_factory=time.monotonic)
     _robot_waiting: str | None = field(init=False, default=None)
+    _interrupted: set[str] = field(init=False, default_factory=set)
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -123,6 +124,8 @@ class OptimizerDaemon:
         for record in sorted(records, key=lambda r: (r.state not in PENDING_STATES, r.finish_seq)):
             x = self._x(record.params)
             if record.state in PENDING_STATES:
+                if record.state == "interrupted":
+                    self._interrupted.add(record.trial_id)
                 self.opt.add_pending(x, record.fidelity)
                 self._pending[record.trial_id] = _Pending(record.trial_id, x, record.fidelity)
             elif record.state == "done":
@@ -167,6 +170,7 @@ class OptimizerDaemon:
         elif record.state == "interrupted":
             # A real trial stopped midway: it waits for the operator (retry or abandon) and keeps the
             # robot's slot; it is never re-run from here.
+            self._interrupted.add(record.trial_id)
             log.warning("trial %s interrupted: waiting for `simreal trials retry|abandon %s`", record.trial_id,
                         record.trial_id)
         else:
@@ -237,7 +241,10 @@ class OptimizerDaemon:
             pending = [p.fidelity for p in self._pending.values()]
             free_sim = sim_slots - pending.count("sim") if self._budget_left("sim") else 0
         elif "real" in pending:
-            self._robot_waiting = None
+            stuck = [p.trial_id for p in self._pending.values() if p.fidelity == "real" and p.trial_id in self._interrupted]
+            if stuck:
+                self._robot_waiting = (f"real trial {stuck[0]} was interrupted; an operator decides: "
+                                       f"simreal trials retry {stuck[0]} | simreal trials abandon {stuck[0]}")
         elif not robot_alive and self.study.fidelities["real"].enabled:
             self._robot_waiting = "no robot worker"
         for _ in range(max(0, free_sim)):
