@@ -27,6 +27,7 @@ SUBCOMMANDS: list[tuple[tuple[str, ...], str, str]] = [
     (("bench", "optimizer"), "simreal.optimizer.bench", "benchmark MF-ES sample efficiency and latency"),
     (("bench", "sim"), "simreal.workers.sim.bench", "benchmark the simulation's speed"),
     (("bench", "serial"), "simreal.workers.robot.bench", "benchmark the serial cycle against the fake robot"),
+    (("bench", "system"), "simreal.cli.bench_system", "whole-system wall-clock: K sim workers vs a sequential loop"),
 ]
 
 

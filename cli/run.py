@@ -36,6 +36,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="override a study key, e.g. --set termination.max_iterations=12 (repeatable)")
     parser.add_argument("--function-delay", type=float, nargs=2, default=(0.2, 1.0), metavar=("SIM", "REAL"),
                         help="seconds per trial of the function workers of a function study (0.2 1.0)")
+    parser.add_argument("--sequential", action="store_true",
+                        help="one trial at a time, as the paper ran (no simulations while the robot walks)")
     parser.add_argument("--no-display", action="store_true", help="one line per update instead of a screen")
     parser.add_argument("--no-report", action="store_true", help="do not write the report at the end")
 
@@ -170,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
             return stop.is_set()
 
         with Client(connect, timeout=30.0) as client:
-            daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=out, on_progress=display)
+            daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=out, on_progress=display,
+                                     sequential=args.sequential)
             result = daemon.run(stop_requested=stop_requested)
         print(json.dumps(result, indent=2))
         if result["stopped_by"] == "stopped by the operator":

@@ -92,6 +92,7 @@ class OptimizerDaemon:
     out_dir: Path | None = None
     on_progress: Callable[[Snapshot], None] | None = None
     tick_s: float = 0.5
+    sequential: bool = False  # one trial at a time, as the paper ran (for comparison)
     drain_timeout_s: float = 600.0
     opt: MultiFidelityEntropySearch = field(init=False)
     _pending: dict[str, _Pending] = field(init=False, default_factory=dict)
@@ -229,7 +230,9 @@ class OptimizerDaemon:
         self.opt.withdraw(s)
 
     def schedule(self, workers: list[dict[str, Any]]) -> None:
-        """Offer the robot a trial, then fill the free sim slots."""
+        """Offer the robot a trial, then fill the free sim slots (or, sequential, one trial at a time)."""
+        if self.sequential:
+            return self._schedule_sequential(workers)
         alive = [w for w in workers if w.get("alive")]
         sim_slots = sum(w["fidelity"] == "sim" for w in alive) + self.study.sim_slots_extra
         robot_alive = any(w["fidelity"] == "real" for w in alive)
@@ -251,6 +254,23 @@ class OptimizerDaemon:
             if not self._budget_left("sim"):
                 break
             self._submit(self.opt.ask(fidelity="sim"), "sim", free=self._free())
+
+    def _schedule_sequential(self, workers: list[dict[str, Any]]) -> None:
+        """The paper's loop: one trial in flight at a time, each a free choice between the fidelities."""
+        if self._pending:
+            return
+        alive = [w for w in workers if w.get("alive")]
+        robot = any(w["fidelity"] == "real" for w in alive) and self._budget_left("real")
+        sim = any(w["fidelity"] == "sim" for w in alive) and self._budget_left("sim")
+        if robot:
+            try:
+                s = self.opt.ask(fidelity=None if sim else "real", max_fall_probability=self.study.max_fall_probability)
+                self._submit(s, s.fidelity, free=True)
+                return
+            except NoFeasiblePoint:
+                self._robot_waiting = "every real candidate is predicted to fall"
+        if sim:
+            self._submit(self.opt.ask(fidelity="sim"), "sim", free=not robot)
 
     def _offer_robot(self, sim_slot_free: bool) -> None:
         sim_ok = self._budget_left("sim")

@@ -15,6 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_connection(parser)
     parser.add_argument("--out", metavar="DIR", type=Path, help="write result.json here")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sequential", action="store_true",
+                        help="one trial at a time, as the paper ran (no simulations while the robot walks)")
     parser.add_argument("--log-level", default="INFO")
 
 
@@ -34,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
-        daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=args.out)
+        daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=args.out, sequential=args.sequential)
         result = daemon.run(stop_requested=stop.is_set)
     print(json.dumps(result, indent=2))
     return 0

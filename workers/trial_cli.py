@@ -69,12 +69,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.port:
             print("simreal trial: --fidelity real needs --port PATH", file=sys.stderr)
             return 2
-        try:
-            from simreal.workers.robot.real_trial import run_real_trial
-        except ImportError as exc:
-            print(f"simreal trial: real trials are not available yet "
-                  f"(simreal.workers.robot.real_trial.run_real_trial: {exc})", file=sys.stderr)
-            return 3
+        from simreal.workers.robot.real_trial import run_real_trial
+
         try:
             result = run_real_trial(scenario=scenario.name, params=params, port=args.port, baud=args.baud,
                                     confirm=not args.no_confirm, seed=args.seed)
