@@ -171,7 +171,8 @@ def run(args: argparse.Namespace) -> int:
                 raise RuntimeError("a process of this run died: " + "; ".join(dead) + f" (see {logs})")
             return stop.is_set()
 
-        with Client(connect, timeout=30.0) as client:
+        # The broker is our child: if it stops answering for 10 s it is gone, and the run ends.
+        with Client(connect, timeout=10.0) as client:
             daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=out, on_progress=display,
                                      sequential=args.sequential)
             result = daemon.run(stop_requested=stop_requested)
