@@ -87,6 +87,22 @@ def _pool_map(fn, jobs: list, processes: int) -> list:
         return pool.map(fn, jobs, chunksize=1)
 
 
+def _pool_each(fn, jobs: list, processes: int):
+    """(job, fn(job)) as each finishes, so that a long experiment caches every result at once."""
+    if processes <= 1 or len(jobs) <= 1:
+        for j in jobs:
+            yield j, fn(j)
+        return
+    with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
+        for i, result in pool.imap_unordered(_indexed, [(fn, i, j) for i, j in enumerate(jobs)]):
+            yield jobs[i], result
+
+
+def _indexed(item: tuple) -> tuple[int, Any]:
+    fn, i, job = item
+    return i, fn(job)
+
+
 def _write_json(path: Path, data: Any) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=1) + "\n")
@@ -258,7 +274,8 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
             else:
                 jobs.append((method, cfg, prior, real_grid, seed))
     log(f"method runs: {len(jobs)} to do, {len(runs)} cached")
-    for job, result in zip(jobs, _pool_map(run_method, jobs, cfg.jobs)):
+    for job, result in _pool_each(run_method, jobs, cfg.jobs):
+        log(f"  {job[0]} seed {job[4]}: {result['real_trials']} real, {result['sim_trials']} sim trials")
         _write_json(out / "runs" / f"{job[0]}_{job[4]}.json", result)
         runs[(job[0], job[4])] = result
     sets = {"expert": dict(scenario.expert), "zero": scenario.zero(),
