@@ -15,9 +15,11 @@ grid's argmin. J_real between grid points is the linear interpolation of the rea
 method's recommendation over its trials: "real trials to reach the same cost"). Every final parameter
 set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
 
-When the scenario ships no study file, the model's prior is set "from initial experiments" the way the
-paper did: μ_sim, σ_sim from the sim grid; μ_ε, σ_ε from the real-minus-sim grid; the noise stds from the
-spread of the grid's repeats.
+The model (lengthscale, α, prior means, signal and noise stds), the entropy threshold, the fall-probability
+limit and the costs w_i are the shipped study's (`studies/SCENARIO.toml`), so the experiment tests what
+`simreal run` runs; only the iteration limit is the experiment's. When the scenario ships no study file,
+the prior is set "from initial experiments" the way the paper did: μ_sim, σ_sim from the sim grid; μ_ε,
+σ_ε from the real-minus-sim grid; the noise stds from the spread of the grid's repeats.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ class ExperimentConfig:
     sim_repeats: int = 3  # N per sim trial of MF-ES
     max_iterations: int = 80  # MF-ES iterations (sim + real)
     min_iterations: int = 20
-    threshold: float = 1e-3  # the entropy criterion's threshold on the filtered E[ΔH]
+    threshold: float | None = None  # the entropy threshold on the filtered E[ΔH] (default: the study's)
     max_real: int | None = None  # MF-ES real trials (default 25 in 2D, 35 in 4D)
     es_real_trials: int = 50  # real-only ES budget
     random_trials: int = 25  # the paper's random search budget
@@ -167,12 +169,31 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
 
 
 # ---------------------------------------------------------------------- one method, one seed
-def _optimizer(cfg: ExperimentConfig, bounds, prior: dict, seed: int, costs: dict[str, float]):
+def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, Any]:
+    """The optimizer's settings: the shipped study's, else a prior from the grids (see the module doc)."""
+    from simreal.studies import StudyError, load_study
+
+    try:
+        study = load_study(cfg.scenario)
+    except StudyError:
+        model = {"lengthscale_fraction": 0.125, "alpha": 0.25, **prior_from_grids(sim, real, cfg.sim_repeats)}
+        return {"model": model, "threshold": 1e-3 if cfg.threshold is None else cfg.threshold,
+                "max_fall_probability": 0.2, "costs": {"sim": 10.0, "real": 50.0}, "source": "grids"}
+    m = study.model
+    model = {k: getattr(m, k) for k in ("lengthscale_fraction", "alpha", "sigma_sim", "sigma_error", "mean_sim",
+                                        "mean_error", "noise_sim", "noise_error")}
+    return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
+            "max_fall_probability": study.max_fall_probability,
+            "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},
+            "source": f"studies/{cfg.scenario}.toml"}
+
+
+def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: dict[str, float]):
     from simreal.optimizer.api import MultiFidelityEntropySearch
 
-    return MultiFidelityEntropySearch(bounds, costs, seed, lengthscale_fraction=0.125, alpha=0.25,
-                                      min_iterations=cfg.min_iterations, max_iterations=cfg.max_iterations,
-                                      termination_threshold=cfg.threshold, **prior)
+    return MultiFidelityEntropySearch(bounds, costs, seed, min_iterations=cfg.min_iterations,
+                                      max_iterations=cfg.max_iterations, termination_threshold=settings["threshold"],
+                                      **settings["model"])
 
 
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
@@ -204,7 +225,8 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
 
     budget = cfg.real_budget(len(names))
     if method in ("mfes", "es_real"):
-        costs = {"sim": 10.0, "real": 50.0} if method == "mfes" else {"real": 50.0}
+        w = prior["costs"]
+        costs = dict(w) if method == "mfes" else {"real": w["real"]}
         opt = _optimizer(cfg, bounds, prior, seed, costs)
         real_limit = budget if method == "mfes" else cfg.es_real_trials
         while True:
@@ -215,7 +237,8 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                 break
             try:
                 fid = None if n_real < real_limit else "sim"
-                s = opt.ask(fidelity=fid if method == "mfes" else "real", max_fall_probability=0.2)
+                s = opt.ask(fidelity=fid if method == "mfes" else "real",
+                            max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
                 s = opt.ask(fidelity="sim")
             r = evaluate(s.fidelity, s.x)
@@ -263,8 +286,8 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
     scenario = get_scenario(cfg.scenario)
     log(f"dense grids: {cfg.grid}^{len(scenario.names)} points × {cfg.grid_repeats} walks (sim, real)")
     sim_grid, real_grid = dense_grid("sim", cfg, out), dense_grid("real", cfg, out)
-    prior = prior_from_grids(sim_grid, real_grid, cfg.sim_repeats)
-    log(f"prior from the grids: {prior}")
+    prior = model_settings(cfg, sim_grid, real_grid)
+    log(f"optimizer settings ({prior['source']}): {prior}")
     jobs, runs = [], {}
     for method in cfg.methods:
         for seed in cfg.seeds:

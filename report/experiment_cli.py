@@ -23,7 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sim-repeats", type=int, default=3, help="repeats N per MF-ES sim trial (3)")
     parser.add_argument("--max-iterations", type=int, default=80, help="MF-ES iterations, sim + real (80)")
     parser.add_argument("--min-iterations", type=int, default=20)
-    parser.add_argument("--threshold", type=float, default=1e-3, help="entropy threshold of MF-ES's stopping rule")
+    parser.add_argument("--threshold", type=float, default=None,
+                        help="entropy threshold of MF-ES's stopping rule (default: the study's)")
     parser.add_argument("--max-real", type=int, default=None, help="MF-ES real trials (25 in 2D, 35 in 4D)")
     parser.add_argument("--es-real-trials", type=int, default=50, help="real-only ES budget (50)")
     parser.add_argument("--random-trials", type=int, default=25, help="random search real trials (25, the paper's)")
