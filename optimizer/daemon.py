@@ -361,13 +361,16 @@ class OptimizerDaemon:
         return self.client.finished(self.study.name, after=cursor, wait=wait)
 
     def finish(self, reason: str, cursor: int) -> dict[str, Any]:
-        """Abandon what has not started, wait for what runs, tell it, recommend and write the result."""
-        for trial_id, p in list(self._pending.items()):
+        """Abandon what has not started, wait for what runs, tell it, recommend and write the result.
+
+        Stopped by the operator, the queued trials stay queued: a resumed run picks them up."""
+        operator = reason == "stopped by the operator"
+        for trial_id in [] if operator else list(self._pending):
             record = self.client.get(trial_id)
             if record.state == "queued":
                 self.client.abandon(trial_id, reason=f"study stopped ({reason})")
         deadline = time.monotonic() + self.drain_timeout_s
-        while self._pending and time.monotonic() < deadline and reason != "stopped by the operator":
+        while self._pending and time.monotonic() < deadline and not operator:
             running = [p for p in self._pending.values() if self.client.get(p.trial_id).state == "running"]
             if not running:
                 break
