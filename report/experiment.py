@@ -85,8 +85,14 @@ def _walks_job(job: tuple) -> list[dict]:
 def _pool_map(fn, jobs: list, processes: int) -> list:
     if processes <= 1 or len(jobs) <= 1:
         return [fn(j) for j in jobs]
-    with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:  # spawn: PyBullet state
-        return pool.map(fn, jobs, chunksize=1)
+    pool = mp.get_context("spawn").Pool(min(processes, len(jobs)))  # spawn: PyBullet state
+    try:
+        out = pool.map(fn, jobs, chunksize=1)
+        pool.close()
+        return out
+    finally:
+        pool.terminate()
+        pool.join()
 
 
 def _pool_each(fn, jobs: list, processes: int):
@@ -95,9 +101,14 @@ def _pool_each(fn, jobs: list, processes: int):
         for j in jobs:
             yield j, fn(j)
         return
-    with mp.get_context("spawn").Pool(min(processes, len(jobs))) as pool:
+    pool = mp.get_context("spawn").Pool(min(processes, len(jobs)))
+    try:
         for i, result in pool.imap_unordered(_indexed, [(fn, i, j) for i, j in enumerate(jobs)]):
             yield jobs[i], result
+        pool.close()  # let the workers finish cleanly (terminate() would break their result pipes)
+    finally:
+        pool.terminate()
+        pool.join()
 
 
 def _indexed(item: tuple) -> tuple[int, Any]:

@@ -58,6 +58,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
             level = run["trace"][-1]["j_real"] * REACH_TOLERANCE
             need = es_trials_to_reach(es["trace"], level)
             row["es_real_trials_to_same_cost"] = need
+            # MF-ES's own count to that level: the real trials it had when its recommendation got there
+            row["mfes_real_trials_to_same_cost"] = es_trials_to_reach(run["trace"], level)
             # ES that never got there within its budget needs more than the budget: compare with that
             need_bound = need if need is not None else es["real_trials"] + 1
             row["at_most_half_of_es"] = run["real_trials"] <= 0.5 * need_bound
