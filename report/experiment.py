@@ -176,7 +176,8 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
     noise_real = math.sqrt(float(np.mean(np.square(real["walk_std"]))))
     return {"mean_sim": float(js.mean()), "sigma_sim": float(max(js.std(), 1e-3)),
             "mean_error": float(eps.mean()), "sigma_error": float(max(eps.std(), 1e-3)),
-            "noise_sim": max(noise_sim, 1e-3), "noise_error": float(max(math.sqrt(max(noise_real**2 - noise_sim**2, 0.0)), 1e-3))}
+            "noise_sim": max(noise_sim, 1e-3),
+            "noise_error": float(max(math.sqrt(max(noise_real**2 - noise_sim**2, 0.0)), 1e-3))}
 
 
 # ---------------------------------------------------------------------- one method, one seed

@@ -55,7 +55,8 @@ def run(args: argparse.Namespace) -> int:
         return 2
     cfg = ExperimentConfig(scenario=args.scenario, seeds=tuple(range(args.seeds)), grid=grid,
                            grid_repeats=args.grid_repeats, sim_repeats=args.sim_repeats,
-                           max_iterations=args.max_iterations, min_iterations=min(args.min_iterations, args.max_iterations),
+                           max_iterations=args.max_iterations,
+                           min_iterations=min(args.min_iterations, args.max_iterations),
                            threshold=args.threshold, max_real=args.max_real, es_real_trials=args.es_real_trials,
                            random_trials=args.random_trials, eval_walks=args.walks,
                            jobs=args.jobs, methods=methods)
@@ -67,7 +68,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m simreal.report.experiment_cli", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m simreal.report.experiment_cli",
+                                     description=__doc__.splitlines()[0])
     add_arguments(parser)
     return run(parser.parse_args(argv))
 

@@ -74,7 +74,8 @@ def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
     shape = [len(a) for a in axes]
     fig, panels = plt.subplots(1, 2, figsize=(12, 4.6))
     opt_idx = np.unravel_index(int(np.argmin(real["cost"])), shape)
-    for ax, grid, title in ((panels[0], sim, "J_sim (dense grid)"), (panels[1], real, "J_real, fake robot (dense grid)")):
+    for ax, grid, title in ((panels[0], sim, "J_sim (dense grid)"),
+                            (panels[1], real, "J_real, fake robot (dense grid)")):
         v = np.asarray(grid["cost"]).reshape(shape)
         if len(shape) > 2:  # slice through the real optimum
             v = v[(slice(None), slice(None)) + tuple(opt_idx[2:])]
