@@ -7,7 +7,7 @@ With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake
   1 − J̄_opt/J̄_zero and the most any gains could gain over expert, 1 − J̄_opt/J̄_expert
 - real trials ≤ 25 (2D) / 35 (4D), and ≤ half of what real-only ES needs to reach the same cost
   (the first real trial after which ES's recommendation, valued on the interpolated real grid, is within
-  2% of MF-ES's final recommendation valued the same way)
+  2% of MF-ES's final recommendation valued the same way; only when MF-ES is within 5% of the optimum)
 - no fall of the real robot during MF-ES; the random search's falls counted
 - the gap matters: J̄_simopt ≥ 1.10 J̄_opt
 """
@@ -62,7 +62,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
             row["mfes_real_trials_to_same_cost"] = es_trials_to_reach(run["trace"], level)
             # ES that never got there within its budget needs more than the budget: compare with that
             need_bound = need if need is not None else es["real_trials"] + 1
-            row["at_most_half_of_es"] = run["real_trials"] <= 0.5 * need_bound
+            # only a recommendation that reached the optimum (within 5%) counts as having reached "the same cost"
+            row["at_most_half_of_es"] = row["within_5pct_of_optimum"] and run["real_trials"] <= 0.5 * need_bound
         per_seed.append(row)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
