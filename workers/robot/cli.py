@@ -32,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.worker_loop import WorkerRefused, serve
+    from simreal.workers.robot.realtime import BACKGROUND_PRIORITY, enter_realtime
     from simreal.workers.robot.worker import RobotWorker
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
@@ -41,6 +42,13 @@ def run(args: argparse.Namespace) -> int:
                          realtime=not args.no_realtime)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: worker.on_signal(signum))
+    if not args.no_realtime:
+        # Every thread of this process (Zenoh's, the heartbeats, created after this line) inherits a low
+        # real-time priority: a normal-priority thread that holds the GIL while the simulations take
+        # both cores would stall the walk thread (SCHED_FIFO 20) behind it — a priority inversion
+        # through the GIL, measured as IMU watchdog trips ("no valid IMU packet for 103 ms") in 4 of 17
+        # real trials of `simreal run` with 2 sim workers.
+        enter_realtime(BACKGROUND_PRIORITY)
     print(f"robot worker on {args.port} (safe state {args.safe_state}"
           f"{', no confirmation' if args.no_confirm else ''})", flush=True)
     try:

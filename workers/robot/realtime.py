@@ -12,6 +12,7 @@ import contextlib
 import os
 
 DEFAULT_PRIORITY = 20  # of 1..99: below the kernel's threaded IRQs (50), above every normal process
+BACKGROUND_PRIORITY = 5  # the rest of the robot worker's threads: above normal processes, below the loop
 
 
 def enter_realtime(priority: int = DEFAULT_PRIORITY) -> tuple[bool, str]:
