@@ -73,11 +73,16 @@ def _load(db: sqlite3.Connection) -> tuple[dict[str, dict], list[Trial]]:
 
 
 def read_ledger(path: str) -> tuple[dict[str, dict], list[Trial]]:
-    """Studies and trials of a ledger file, opened read-only (the broker may be running or not)."""
+    """Studies and trials of a ledger file, opened read-only (the broker may be running or not).
+
+    A ledger that a starting broker has created but not yet given its tables reads as empty."""
     if not os.path.isfile(path):
         raise FileNotFoundError(f"no ledger at {path}")
     db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
     try:
+        tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if not {"studies", "trials"} <= tables:
+            return {}, []
         return _load(db)
     finally:
         db.close()

@@ -43,3 +43,9 @@ def test_an_older_ledger_without_meta_is_read_and_migrated(tmp_path):
     assert trials[0].meta == {}
     columns = {row[1] for row in sqlite3.connect(path).execute("PRAGMA table_info(trials)")}
     assert "meta" in columns
+
+
+def test_a_ledger_file_without_tables_yet_reads_as_empty(tmp_path):
+    path = tmp_path / "new.sqlite"
+    sqlite3.connect(str(path)).close()  # what a starting broker has made before its schema
+    assert read_ledger(str(path)) == ({}, [])

@@ -56,8 +56,9 @@ def test_a_short_ankle2d_run_completes(tmp_path):
     try:
         stdout, _ = proc.communicate(timeout=300)
     except subprocess.TimeoutExpired:
-        proc.kill()
         pytest.fail("simreal run did not finish in 300 s")
+    finally:
+        _end(proc)
     assert proc.returncode == 0, stdout[-3000:]
     result = json.loads((out / "result.json").read_text())
     assert result["study"] == "ankle2d" and result["iterations"] == 7
@@ -73,6 +74,25 @@ def test_a_short_ankle2d_run_completes(tmp_path):
 def test_ctrl_c_stops_everything_and_the_run_resumes(tmp_path):
     out, port = tmp_path / "run", free_port()
     first = _run(out, port)
+    try:
+        _interrupt_and_resume(first, out, port)
+    finally:
+        _end(first)
+
+
+def _end(proc: subprocess.Popen) -> None:
+    """A run left behind by a failing test: Ctrl-C (it stops its children), then kill; close its pipe."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(60)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+    proc.stdout.close()
+
+
+def _interrupt_and_resume(first: subprocess.Popen, out: Path, port: int) -> None:
     deadline = time.monotonic() + 120
     while True:  # until some trials are done, at a moment the robot is not walking (that would interrupt a
         # real trial, which then waits for an operator's retry or abandon: another test's subject)
@@ -95,7 +115,10 @@ def test_ctrl_c_stops_everything_and_the_run_resumes(tmp_path):
     second = subprocess.Popen([sys.executable, "-m", "simreal.cli", "run", "--out", str(out), "--port", str(port),
                                "-k", "1", "--no-display", "--no-report"],
                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    stdout, _ = second.communicate(timeout=300)
+    try:
+        stdout, _ = second.communicate(timeout=300)
+    finally:
+        _end(second)
     assert second.returncode == 0, stdout[-3000:]
     assert "resuming" in stdout
     trials = read_ledger(str(out / "ledger.sqlite"))[1]
