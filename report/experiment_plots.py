@@ -12,6 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from simreal.report.figure_io import save_figure  # noqa: E402
+
 COLORS = {"mfes": "tab:red", "es_real": "tab:orange", "random": "tab:green", "expert": "tab:blue",
           "zero": "0.4", "sim_optimal": "tab:cyan", "real_optimum": "k"}
 LABELS = {"mfes": "MF-ES", "es_real": "ES, real only", "random": "random search (25 real)", "expert": "expert",
@@ -39,11 +41,7 @@ def _costs(result: dict, out: Path) -> Path:
     ax.set_title(f"{result['config']['scenario']}: final gains on the real robot "
                  f"({result['config']['eval_walks']} walks each)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "experiment_costs.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "experiment_costs.png")
 
 
 def _convergence(result: dict, runs: dict, out: Path) -> Path:
@@ -61,11 +59,7 @@ def _convergence(result: dict, runs: dict, out: Path) -> Path:
     ax.set_ylabel("J_real at the recommendation (interpolated grid)")
     ax.set_title("convergence per method and seed")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out / "experiment_convergence.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "experiment_convergence.png")
 
 
 def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
@@ -99,11 +93,7 @@ def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
         ax.set_ylabel(names[1])
         ax.set_title(title, fontsize=9)
     panels[0].legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    path = out / "experiment_grids.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out / "experiment_grids.png")
 
 
 def experiment_figures(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> list[Path]:

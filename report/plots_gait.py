@@ -19,6 +19,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from simreal.report.figure_io import save_figure  # noqa: E402
+
 COLORS = {"recommended": "tab:red", "expert": "tab:blue", "zero": "0.4"}
 
 
@@ -40,11 +42,7 @@ def phase_figure(traces: dict[str, dict[int, dict[str, np.ndarray]]], plane: str
         ax.set_xlabel(f"fused {plane} (rad)")
         ax.legend(fontsize=7, loc="upper right")
     axes[0, 0].set_ylabel(f"fused {plane} rate (rad/s)")
-    fig.tight_layout()
-    path = out_dir / "phase.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "phase.png")
 
 
 def d_bar_curves(walks: dict[int, dict[str, np.ndarray]], plane: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -75,8 +73,4 @@ def d_bar_figure(traces: dict[str, dict[int, dict[str, np.ndarray]]], plane: str
     ax.set_ylabel(f"D̄ = ∫ E[|d_{plane}|] dt (rad·s)")
     ax.set_title("integral of the mean absolute fused-angle deviation (± 2σ)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out_dir / "d_bar.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "d_bar.png")

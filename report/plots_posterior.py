@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from simreal.report.figure_io import save_figure  # noqa: E402
 from simreal.report.posterior import grid_slice, line, rebuild, slice_pairs, trial_points  # noqa: E402
 from simreal.report.run_data import RunData  # noqa: E402
 
@@ -70,11 +71,7 @@ def _posterior_1d(run: RunData, out_dir: Path) -> Path:
     axes[0].set_ylabel("J")
     axes[0].legend(fontsize=7, loc="best")
     fig.suptitle(f"{run.study.name}: posterior of the real cost")
-    fig.tight_layout()
-    path = out_dir / "posterior.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "posterior.png")
 
 
 def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
@@ -104,8 +101,4 @@ def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
         axes[2 * r, 0].legend(fontsize=7, loc="upper right")
     where = "" if len(run.names) == 2 else "; 2D slices through ★, trials projected"
     fig.suptitle(f"{run.study.name}: posterior of the real cost (sim blue, real red, ★ recommendation{where})")
-    fig.tight_layout()
-    path = out_dir / "posterior.png"
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "posterior.png", dpi=80)

@@ -16,6 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from simreal.report.figure_io import save_figure  # noqa: E402
 from simreal.report.plots_posterior import REAL_COLOR, SIM_COLOR  # noqa: E402
 from simreal.report.run_data import RunData  # noqa: E402
 
@@ -49,11 +50,7 @@ def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
     ax.set_ylabel("relative entropy E[ΔH]")
     ax.set_title(f"{run.study.name}: entropy criterion")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = out_dir / "entropy.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "entropy.png")
 
 
 def costs_figure(run: RunData, out_dir: Path) -> Path | None:
@@ -75,11 +72,7 @@ def costs_figure(run: RunData, out_dir: Path) -> Path | None:
     ax.set_ylabel("cost J")
     ax.set_title(f"{run.study.name}: cost per trial by fidelity")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out_dir / "costs.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "costs.png")
 
 
 def recommendation_figure(run: RunData, history: list[dict], out_dir: Path) -> Path | None:
@@ -99,8 +92,4 @@ def recommendation_figure(run: RunData, history: list[dict], out_dir: Path) -> P
     ax.set_ylabel("J_real")
     ax.set_title(f"{run.study.name}: the recommendation's predicted real cost")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = out_dir / "recommendation.png"
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, out_dir / "recommendation.png")
