@@ -6,11 +6,17 @@ import signal
 import threading
 
 
-def add_connection(parser: argparse.ArgumentParser) -> None:
+def add_endpoint(parser: argparse.ArgumentParser) -> None:
+    """--connect and --zenoh-config: how to reach the broker (workers wait for it as long as it takes)."""
     parser.add_argument("--connect", action="append", metavar="ENDPOINT",
                         help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
     parser.add_argument("--zenoh-config", metavar="FILE",
                         help="a Zenoh JSON5 config (TLS, user/password) to start from")
+
+
+def add_connection(parser: argparse.ArgumentParser) -> None:
+    """The endpoint options and --timeout, for commands that give up when the broker does not answer."""
+    add_endpoint(parser)
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the broker")
 
 

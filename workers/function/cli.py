@@ -5,7 +5,7 @@ import argparse
 import logging
 import sys
 
-from simreal.broker.common_cli import stop_on_signals
+from simreal.broker.common_cli import add_endpoint, stop_on_signals
 from simreal.broker.worker_loop import WorkerRefused, serve
 from simreal.workers.function.functions import FUNCTIONS
 from simreal.workers.function.worker import make_evaluate
@@ -17,9 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="sim = the low fidelity, real = the high one")
     parser.add_argument("--delay", type=float, default=0.0, help="seconds each trial takes")
     parser.add_argument("--name", help="worker name (default <fidelity>-<host>-<pid>)")
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
-    parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, user/password)")
+    add_endpoint(parser)
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
     parser.add_argument("--log-level", default="WARNING")
 

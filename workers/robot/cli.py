@@ -6,6 +6,7 @@ import logging
 import signal
 import sys
 
+from simreal.broker.common_cli import add_endpoint
 from simreal.workers.robot import registers as reg
 from simreal.workers.robot.serial_plant import SAFE_STATES
 
@@ -14,9 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", required=True, help="serial port of the CM730 (e.g. /dev/ttyUSB0) or the "
                         "fake robot's link")
     parser.add_argument("--baud", type=int, default=1_000_000)
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
-    parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, user/password)")
+    add_endpoint(parser)
     parser.add_argument("--no-confirm", action="store_true",
                         help="do not wait for the operator's Enter before each trial (fake robot, demos)")
     parser.add_argument("--safe-state", choices=SAFE_STATES, default="crouch",

@@ -9,16 +9,14 @@ import logging
 import os
 import sys
 
-from simreal.broker.common_cli import stop_on_signals
+from simreal.broker.common_cli import add_endpoint, stop_on_signals
 from simreal.broker.worker_loop import WorkerRefused, serve
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", action="append", metavar="ENDPOINT",
-                        help="broker endpoint (repeatable); default $SIMREAL_CONNECT, else tcp/127.0.0.1:7447")
+    add_endpoint(parser)
     parser.add_argument("--jobs", type=int, default=1,
                         help=f"processes for a trial's repeats (this machine has {os.cpu_count()} cores)")
-    parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, user/password)")
     parser.add_argument("--name", help="worker name (default sim-<host>-<pid>)")
     parser.add_argument("--scenario", help="scenario for assignments whose task names none")
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
