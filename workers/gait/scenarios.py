@@ -23,6 +23,8 @@ seed 1):
   deviation. A 20-sample window lagged the ≈ 1.2 Hz trunk oscillation so much that every D made
   things worse; with 8 samples D damps what P excites: P alone oscillates (P 0.5 → 53) or falls
   (P 0.75 → 2/3, P 1.5 → 3/3), P 0.75 with D 0.2 is the grid's best (17.3, 44% below zero gains).
+  Re-measured on 13 Dec 2026 (the experiment's 7 × 7 sim grid, 3 walks per point): zero gains 30.6,
+  best (0.75, 0.2) 17.9, 42 % below.
 - Ankle tilt limited to ±0.08 rad: beyond ≈ 0.1 rad toe-down the heel lifts and more tilt tips the
   robot forward (a runaway, not an oscillation; standing with 0.25 rad of tilt topples it); the limit
   keeps large P gains dangerous but lets D-damped gains work.
@@ -31,9 +33,14 @@ seed 1):
 - Deadband r_P = 0.01 rad: the 0.004 rad sensor noise and its 0.003 rad bias stay inside it.
 - Bounds x_max = (1.5, 0.3): the penalty ν (λ = 0.75) starts to bite above P ≈ 1 and makes the
   low-S corner (P 1.5, D 0.2: S 14.7, J 21.5) worse than the interior optimum.
-- arm_ankle4d: the arms are light (2 × 0.49 kg of 6.5 kg) and arm swing barely moves the pitch here:
-  at the ankle optimum arm P 0.5 → 16.4 vs 16.5 without, arm D only hurts (D 0.6 → 25.8), arm P 3
-  is priced by ν (24.9). The 4D study's interior optimum lies in the ankle gains, with small arm P.
+- arm_ankle4d: the arms are light (2 × 0.49 kg of 6.5 kg) and have little authority over the pitch.
+  Arms back on a forward lean (P, shifting the CoM back) does not straighten the trunk: at the ankle
+  optimum (0.75, 0.1) arm P 1 → 17.2 as without arms (17.25), P 4 → 19.2, P 6 falls 1/3; alone, P 5
+  doubles the cost (63). Arms forward on a forward pitch *rate* (D, sign −1: their reaction torque at
+  the shoulders pitches the trunk back) damps a little: arm D 0.3 → 16.5 (−4 %), 1.2 → 18.6, 1.5 → 20.3,
+  2.0 falls 2/3; without ankle gains arm D 0.6 falls 1/3, 1.5 falls 3/3. Bounds (6, 1.5) and an arm
+  limit of ±1.2 rad therefore put the falls inside the box on the arm axes too; the interior optimum is
+  the ankle's, with a small arm D. (With the first bounds (3, 0.6) and ±0.4 rad the arms did nothing.)
 """
 from __future__ import annotations
 
@@ -166,7 +173,7 @@ class Scenario:
 _LATERAL = PlaneConfig(mean_n=10, deadband_p=0.01, d_n=20, deadband_d=0.05)
 _SAGITTAL = PlaneConfig(expected_offset=0.0, mean_n=10, deadband_p=0.01, d_n=8, deadband_d=0.0)
 _FIXED_LATERAL = {("hip_x", "roll.p"): 0.3}
-_LIMITS = {"ankle_y": 0.08, "arm_y": 0.4}
+_LIMITS = {"ankle_y": 0.08, "arm_y": 1.2}
 
 _EXPERT_DOC = ("Tuned by hand the way a person tunes a robot, one walk per setting and one gain at a "
                "time: P first, doubled from 0.1 until the walk fell, then two doublings back from the first "
@@ -177,10 +184,11 @@ ANKLE_TILT_P = Parameter("ankle_tilt.p", 1.5, "ankle_y", "pitch.p",
                          doc="ankle tilt P gain: both feet's angle Y per rad of e_P,pitch")
 ANKLE_TILT_D = Parameter("ankle_tilt.d", 0.3, "ankle_y", "pitch.d",
                          doc="ankle tilt D gain: rad of foot angle Y per rad/s of e_D,pitch")
-ARM_SWING_P = Parameter("arm_swing.p", 3.0, "arm_y", "pitch.p",
+ARM_SWING_P = Parameter("arm_swing.p", 6.0, "arm_y", "pitch.p",
                         doc="arm swing P gain: both arms' angle Y per rad of e_P,pitch")
-ARM_SWING_D = Parameter("arm_swing.d", 0.6, "arm_y", "pitch.d",
-                        doc="arm swing D gain: rad of arm angle Y per rad/s of e_D,pitch")
+ARM_SWING_D = Parameter("arm_swing.d", 1.5, "arm_y", "pitch.d", sign=-1.0,
+                        doc="arm swing D gain: rad of arm angle Y forward per rad/s of e_D,pitch (the "
+                        "arms' reaction torque at the shoulders pitches the trunk back: damping)")
 
 ANKLE2D = Scenario(
     name="ankle2d",
@@ -190,7 +198,12 @@ ANKLE2D = Scenario(
     expert={"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05},
     expert_doc=_EXPERT_DOC + " Measured (seed 0): P 0 → 38.2, 0.1 → 39.3, 0.2 → 40.2, 0.4 fell "
     "(so P 0.1); at P 0.1: D 0.025 → 32.5 (17% better), 0.05 → 32.1 (1%: stop). Over 5 repeats (seed 1) "
-    "the expert costs 29.3, zero gains 31.7, the grid's best (0.75, 0.2) 17.9 (39% below the expert).",
+    "the expert costs 29.3, zero gains 31.7, the grid's best (0.75, 0.2) 17.9 (39% below the expert). "
+    "Re-measured after the last gait retune (13 Dec 2026, sim, seed 0): P 0 → 37.4, 0.1 → 40.7, 0.2 → 33.2, "
+    "0.4 fell (P 0.1 again); D 0.025 → 31.8, 0.05 → 33.0, so by the rule D would now be 0.025; on the "
+    "emulated robot (default gap, seed 0) the two cost the same (31.81, 31.84; P 0.4 falls there too), "
+    "so the shipped expert stays (0.1, 0.05). Over 5 repeats (seed 1): expert 29.5, zero 32.4, "
+    "(0.75, 0.2) 18.4.",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,
@@ -203,7 +216,8 @@ ARM_ANKLE4D = Scenario(
     plane="pitch",
     expert={"arm_swing.p": 0.1, "arm_swing.d": 0.0, "ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05},
     expert_doc=_EXPERT_DOC + " Ankle gains from ankle2d's expert; then at them (seed 0): arm P 0 → 32.1, "
-    "0.1 → 31.9 (< 10%: stop, keep 0.1); arm D 0.025 → 32.1 (worse: keep 0).",
+    "0.1 → 31.9 (< 10%: stop, keep 0.1); arm D 0.025 → 32.1 (worse: keep 0). Re-measured with the arm "
+    "D sign and bounds of 13 Dec 2026: arm P 0 → 33.0, 0.1 → 32.3; arm D 0.025 → 33.3 (same choice).",
     fixed_gains=_FIXED_LATERAL,
     feedback=FeedbackConfig(roll=_LATERAL, pitch=_SAGITTAL),
     action_limits=_LIMITS,

@@ -5,15 +5,24 @@ model). A gap that only added noise would give ε ≈ 0 and nothing to learn; th
 (they move the optimum), on top of sensor noise:
 
 - a heavier trunk whose CoM sits forward of the model's (the robot's battery and cabling),
-- more compliant servos with gear backlash, one cycle more command latency (the serial bus),
+- more compliant servos with gear backlash, and three cycles (30 ms) of command latency: the serial
+  bus's cycle, the CM730's relay and the servos' own position loop between a goal written and a joint
+  moving (the sim applies a command in the cycle it is written),
 - lower foot friction,
 - an IMU with noise and bias, read through the attitude filter (the sim reads orientation directly).
 
-Measured (`python -m simreal.workers.robot.gap_grid --seeds 3`, ankle2d, 5 × 3 grid, 3 seeds, the gait
-of 13 Dec 14:20): ε is systematic in the D gain — where both stand, ε ≈ +2.4 at K_D = 0.1 and ≈ +5.2 at
-K_D = 0.2 for K_P ≥ 0.5 (the IMU-derived pitch rate is noisier and later than the simulator's), and
-ε ≈ −10 at small K_P with large K_D; the arg-min moves from (0.75, 0.2) in the sim to (0.75, 0.1) on the
-emulated robot. Mean ε −1.9, std 5.7 over the grid. Rerun it after changing the gait or this gap.
+The latency is what makes simulation alone visibly not enough: the ankle-tilt loop's delay grows, so
+the P and D gains that the simulator can afford (its plateau at K_P 0.75–1.0, K_D 0.1–0.25) oscillate
+or fall on the emulated robot, and its optimum moves to a softer P.
+
+Measured on the dense grids of `python -m simreal.report.experiment_cli ankle2d --grid 7 --grid-repeats 3`
+(7 × 7 over [0, 1.5] × [0, 0.3], 3 walks per point, 13 Dec 2026): the sim's arg-min (0.75, 0.2) costs
+17.9 in the sim and 38.2 on the emulated robot; the real arg-min (0.5, 0.1) costs 20.3 there (sim 20.0);
+the sim's whole plateau costs 25–85 on the robot (K_P 1.0, K_D 0.1: 2 falls in 3 walks). Zero gains:
+30.6 sim, 35.8 real. Where both stand ε has mean +2.9 and std 15; the robot fell at 15 of 49 points,
+the sim at 7. With one cycle of latency (this gap's first default) the transferred sim optimum cost
+only 0.2 % more than the real optimum. `tests/robot/test_gap_moves_the_optimum.py` holds the ≥ 10 %
+line; rerun the grids after changing the gait or this gap.
 
 Load a different gap from TOML with `load_gap(path)`: a flat table of the fields below, or the same under
 a `[gap]` table; unknown keys and wrong types are errors that name the key.
@@ -40,7 +49,7 @@ class RealityGap:
     # servos and bus
     servo_gain_scale: float = 0.75
     backlash_rad: float = 0.006
-    command_latency_cycles: int = 1
+    command_latency_cycles: int = 3
     # IMU (applied by the emulation to the CM730's registers)
     gyro_noise_rad_s: float = 0.01
     gyro_bias_rad_s: float = 0.002  # after the start-up calibration (MPU-class gyro: ≈ 0.1 °/s)
