@@ -23,6 +23,7 @@ from .fall_model import FallModel
 from .gp import MultiFidelityGP
 from .hyperfit import fit_hyperparameters
 from .kernels import MultiFidelityKernel
+from .safety import SafeRealRegion
 from .termination import EntropyTermination
 
 FIDELITIES: dict[str, float] = {"sim": 0.0, "real": 1.0}
@@ -86,6 +87,10 @@ class MultiFidelityEntropySearch:
         min_iterations: int = 20,
         max_iterations: int = 300,
         fall_prior_probability: float = 0.1,
+        safe_cost_limit: float | None = None,
+        safe_confidence: float = 3.0,
+        safe_starts: list[Any] | None = None,
+        safe_step: float | None = None,
     ):
         b = np.asarray(bounds, dtype=float)
         if b.ndim != 2 or b.shape[1] != 2 or len(b) == 0:
@@ -119,6 +124,14 @@ class MultiFidelityEntropySearch:
         fall_kernel = MultiFidelityKernel.build(self.dim, lengthscale_fraction, alpha, 1.5, 0.75, 0, 0, 0, 0)
         self._fall = FallModel(fall_kernel, fall_prior_probability)
         self._fall_dirty = False
+        # real candidates only inside the safe set (safety.py); None: only the fall gate of ask()
+        self.safety: SafeRealRegion | None = None
+        if safe_cost_limit is not None:
+            seeds = np.array([self._to_unit(x, "safe start") for x in (safe_starts or [])]).reshape(-1, self.dim)
+            self.safety = SafeRealRegion(float(safe_cost_limit), float(safe_confidence), seeds,
+                                         None if safe_step is None else float(safe_step))
+        elif safe_starts:
+            raise ValueError("safe_starts need safe_cost_limit (the J_safe of the safe set)")
         self.told: list[_Told] = []
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
@@ -208,6 +221,27 @@ class MultiFidelityEntropySearch:
             self._fall_dirty = False
         return self._fall.probability(u, 1.0)
 
+    def real_cost_bound(self, x: Any) -> np.ndarray:
+        """μ_real + β σ_real at points x (m, d) given the told trials: the safe set's test (≤ J_safe)."""
+        if self.safety is None:
+            raise ValueError("no safe set configured (safe_cost_limit)")
+        arr = np.atleast_2d(np.asarray(x, dtype=float))
+        return self.safety.upper_bound(self.gp.posterior(), np.array([self._to_unit(r) for r in arr]))
+
+    def _real_feasibility(self, max_fall_probability: float | None):
+        """The mask of allowed real candidates: P(fall) ≤ p and (with a safe set) μ + βσ ≤ J_safe."""
+        checks = []
+        if max_fall_probability is not None:
+            p_max = float(max_fall_probability)
+            checks.append(lambda u: self._fall_prob_unit(u) <= p_max)
+        if self.safety is not None:
+            told_post, safety = self.gp.posterior(), self.safety  # told data only: pending has no value
+            stood = np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell])
+            checks.append(lambda u: safety.contains(told_post, u, stood.reshape(-1, self.dim)))
+        if not checks:
+            return None
+        return lambda u: np.logical_and.reduce([c(u) for c in checks]) if len(checks) > 1 else checks[0](u)
+
     def _posterior(self, with_pending: bool = True):
         if with_pending and self._pending:
             px = np.array([p for p, _ in self._pending])
@@ -222,7 +256,8 @@ class MultiFidelityEntropySearch:
     def ask(self, fidelity: str | None = None, max_fall_probability: float | None = None) -> Suggestion:
         """The argmax over x (and over fidelities unless one is given) of ΔH/w; registers it as pending.
 
-        max_fall_probability restricts real candidates to P(fall) <= p; NoFeasiblePoint if none is found.
+        max_fall_probability restricts real candidates to P(fall) <= p, and a configured safe set
+        (safe_cost_limit) to μ_real + β σ_real <= J_safe or the safe starts; NoFeasiblePoint if none is found.
         """
         names = [self._check_fidelity(fidelity)] if fidelity is not None else sorted(self.costs)
         if max_fall_probability is not None and not 0.0 <= float(max_fall_probability) <= 1.0:
@@ -234,18 +269,31 @@ class MultiFidelityEntropySearch:
         es = EntropySearch(post, rng, self.n_representers, self.n_innovations)
         t1 = time.perf_counter()
         feasible = {}
-        if max_fall_probability is not None and "real" in names:
-            p_max = float(max_fall_probability)
-            feasible[1.0] = lambda u: self._fall_prob_unit(u) <= p_max
+        real_ok = self._real_feasibility(max_fall_probability) if "real" in names else None
+        if real_ok is not None:
+            feasible[1.0] = real_ok
         deltas = tuple(FIDELITIES[n] for n in names)
         best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=es.z, n_starts=self.n_starts,
                         feasible=feasible)
+        if "real" in names and self.safety is not None and len(self.safety.seeds):
+            # S₀ always belongs to the safe set (the fall gate still applies): compete as candidates
+            seeds = self.safety.seeds
+            if max_fall_probability is not None:
+                seeds = seeds[self._fall_prob_unit(seeds) <= float(max_fall_probability)]
+            if len(seeds):
+                vals = es.delta_h(seeds, (1.0,))[:, 0]
+                i = int(np.argmax(vals))
+                if vals[i] > best[1.0][1]:
+                    best[1.0] = (seeds[i].copy(), float(vals[i]))
         t2 = time.perf_counter()
         raw = {n: best[FIDELITIES[n]][1] for n in names}
         per_cost = {n: raw[n] / self.costs[n] for n in names}
         ok = [n for n in names if np.isfinite(per_cost[n])]
         if not ok:
-            raise NoFeasiblePoint(f"no {'/'.join(names)} point with fall probability <= {max_fall_probability}")
+            why = [f"fall probability <= {max_fall_probability}"] if max_fall_probability is not None else []
+            if self.safety is not None:
+                why.append(f"real-cost bound μ + {self.safety.beta:g}σ <= {self.safety.max_cost:g} (the safe set)")
+            raise NoFeasiblePoint(f"no {'/'.join(names)} point with {' and '.join(why) or 'a finite gain'}")
         chosen = max(ok, key=lambda n: per_cost[n])
         u = best[FIDELITIES[chosen]][0]
         s = Suggestion(

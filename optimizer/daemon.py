@@ -11,7 +11,9 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
 1. tells finished trials (done → tell(x, fidelity, J, fell); failed or abandoned → forget the pending point);
 2. stops when the entropy criterion, the iteration limit or the budget says so;
 3. offers the free robot a trial: one ask over both fidelities, with real candidates restricted to a fall
-   probability ≤ the study's threshold (the sim trials' fall model). The robot walks only if
+   probability ≤ the study's threshold (the sim trials' fall model) and, when the study has one, to the
+   real safe set (optimizer/safety.py: the expert's gains first, then where μ_real + βσ_real ≤ J_safe
+   within a step of a real trial that stood). The robot walks only if
    ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear;
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
@@ -52,7 +54,16 @@ def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
         sigma_error=m.sigma_error, mean_sim=m.mean_sim, mean_error=m.mean_error, noise_sim=m.noise_sim,
         noise_error=m.noise_error, n_representers=m.representers, hyperparameters=m.hyperparameters,
         termination_threshold=t.threshold, termination_velocity=t.velocity, min_iterations=t.min_iterations,
-        max_iterations=t.max_iterations)
+        max_iterations=t.max_iterations, **safety_options(study))
+
+
+def safety_options(study: Study) -> dict[str, Any]:
+    """The study's real safe set (optimizer/safety.py) as MF-ES constructor options."""
+    if study.safe_cost_limit is None:
+        return {}
+    starts = [[study.safe_start[n] for n in study.param_names]] if study.safe_start else []
+    return {"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
+            "safe_starts": starts, "safe_step": study.safe_step}
 
 
 @dataclass
@@ -268,7 +279,7 @@ class OptimizerDaemon:
                 self._submit(s, s.fidelity, free=True)
                 return
             except NoFeasiblePoint:
-                self._robot_waiting = "every real candidate is predicted to fall"
+                self._robot_waiting = "no real candidate is safe (fall model, safe set)"
         if sim:
             self._submit(self.opt.ask(fidelity="sim"), "sim", free=not robot)
 
@@ -278,7 +289,7 @@ class OptimizerDaemon:
             s = self.opt.ask(fidelity=None if sim_ok else "real",
                              max_fall_probability=self.study.max_fall_probability)
         except NoFeasiblePoint:
-            self._robot_waiting = "every real candidate is predicted to fall"
+            self._robot_waiting = "no real candidate is safe (fall model, safe set)"
             return
         if s.fidelity == "real":
             self._submit(s, "real", free=True)

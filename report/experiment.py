@@ -194,18 +194,23 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
     m = study.model
     model = {k: getattr(m, k) for k in ("lengthscale_fraction", "alpha", "sigma_sim", "sigma_error", "mean_sim",
                                         "mean_error", "noise_sim", "noise_error")}
+    from simreal.optimizer.daemon import safety_options
+
     return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
-            "max_fall_probability": study.max_fall_probability,
+            "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
             "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},
             "source": f"studies/{cfg.scenario}.toml"}
 
 
 def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: dict[str, float]):
+    """MF-ES with the study's settings; its real safe set only when it has a sim fidelity (MF-ES itself:
+    the paper's real-only ES baseline runs without one, with the fall gate only)."""
     from simreal.optimizer.api import MultiFidelityEntropySearch
 
+    safety = settings.get("safety", {}) if "sim" in costs else {}
     return MultiFidelityEntropySearch(bounds, costs, seed, min_iterations=cfg.min_iterations,
                                       max_iterations=cfg.max_iterations, termination_threshold=settings["threshold"],
-                                      **settings["model"])
+                                      **settings["model"], **safety)
 
 
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:

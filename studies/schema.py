@@ -14,7 +14,10 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       hyperparameters = "fixed" | "fit"
     [termination]     velocity v (0.9), threshold, min_iterations, max_iterations
     [budget]          max_sim_trials, max_real_trials, max_cost (Σ w_i over told trials)
-    [safety]          max_fall_probability (0.2): no real trial where the sim fall model predicts more
+    [safety]          max_fall_probability (0.2): no real trial where the sim fall model predicts more;
+                      max_real_cost = J_safe (off): real trials only where μ_real + β σ_real ≤ J_safe or
+                      at safe_start = {NAME = value, ...} (gains known to walk); confidence = β (3);
+                      step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood
     [schedule]        sim_slots_extra (0): trials queued beyond the live sim workers
 """
 from __future__ import annotations
@@ -80,6 +83,10 @@ class Study:
     termination: Termination = field(default_factory=Termination)
     budget: Budget = field(default_factory=Budget)
     max_fall_probability: float = 0.2
+    safe_cost_limit: float | None = None  # J_safe of the real safe set (optimizer/safety.py)
+    safe_confidence: float = 3.0  # β
+    safe_start: dict[str, float] | None = None  # S₀: gains known to walk
+    safe_step: float | None = None  # r: largest step from S₀ or a real trial that stood (unit cube)
     sim_slots_extra: int = 0
     description: str = ""
     source: str = ""  # the TOML text as read, stored with the run
@@ -260,19 +267,52 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         "max_sim_trials": {"nonneg": True, "integer": True}, "max_real_trials": {"nonneg": True, "integer": True},
         "max_cost": pos})
     safety = _table(data, "safety")
-    _check_keys(safety, {"max_fall_probability"}, "safety.")
+    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step"}, "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
     if max_fall > 1:
         raise StudyError(f"safety.max_fall_probability must be in [0, 1], not {max_fall}")
+    bounds = _parse_bounds(data)
+    safe_limit = safety.get("max_real_cost")
+    if safe_limit is not None:
+        safe_limit = _number(safe_limit, "safety.max_real_cost")
+    confidence = _number(safety.get("confidence", 3.0), "safety.confidence", nonneg=True)
+    safe_start = _parse_safe_start(safety.get("safe_start"), bounds, safe_limit)
+    safe_step = safety.get("step")
+    if safe_step is not None:
+        if safe_limit is None:
+            raise StudyError("safety.step needs safety.max_real_cost (the safe set's J_safe)")
+        safe_step = _number(safe_step, "safety.step", positive=True)
     schedule = _table(data, "schedule")
     _check_keys(schedule, {"sim_slots_extra"}, "schedule.")
     extra = _number(schedule.get("sim_slots_extra", 0), "schedule.sim_slots_extra", nonneg=True, integer=True)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise StudyError("description must be a string")
-    return Study(name=name, task=_parse_task(data), bounds=_parse_bounds(data),
+    return Study(name=name, task=_parse_task(data), bounds=bounds,
                  fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
-                 max_fall_probability=max_fall, sim_slots_extra=extra, description=description, source=text)
+                 max_fall_probability=max_fall, safe_cost_limit=safe_limit, safe_confidence=confidence,
+                 safe_start=safe_start, safe_step=safe_step, sim_slots_extra=extra, description=description, source=text)
+
+
+def _parse_safe_start(table: Any, bounds: dict[str, tuple[float, float]], limit: float | None) -> dict | None:
+    """safety.safe_start: one value per parameter, inside the bounds; only with max_real_cost."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise StudyError("safety.safe_start must be a table {NAME = value, ...}")
+    if limit is None:
+        raise StudyError("safety.safe_start needs safety.max_real_cost (the safe set's J_safe)")
+    _check_keys(table, set(bounds), "safety.safe_start.")
+    missing = [n for n in bounds if n not in table]
+    if missing:
+        raise StudyError(f"safety.safe_start needs a value for {', '.join(missing)}")
+    out = {}
+    for n, (lo, hi) in bounds.items():
+        v = _number(table[n], f"safety.safe_start.{n}")
+        if not lo <= v <= hi:
+            raise StudyError(f"safety.safe_start.{n} = {v} is outside the bounds [{lo}, {hi}]")
+        out[n] = v
+    return out
 
 
 def shipped_studies() -> list[str]:

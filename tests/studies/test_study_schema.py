@@ -48,6 +48,11 @@ def test_a_study_file_by_path(tmp_path):
         ("[termination]\nvelocity = 1.5\n", "termination.velocity"),
         ("[safety]\nmax_fall_probability = 2\n", "safety.max_fall_probability"),
         ("[fidelities.sim]\nrepeats = 2.5\n", "fidelities.sim.repeats"),
+        ("[safety]\nsafe_start = { x1 = 0.5 }\n", "safety.safe_start"),  # needs max_real_cost
+        ("[safety]\nmax_real_cost = 50\nsafe_start = { x2 = 0.5 }\n", "safety.safe_start.x2"),
+        ("[safety]\nmax_real_cost = 50\nsafe_start = { x1 = 1.5 }\n", "safety.safe_start.x1"),
+        ("[safety]\nmax_real_cost = 50\nstep = 0\n", "safety.step"),
+        ("[safety]\nmax_real_cost = 50\nconfidence = -1\n", "safety.confidence"),
     ],
 )
 def test_bad_keys_and_values_are_named(extra, key):
@@ -96,3 +101,15 @@ def test_gait_studies_match_their_scenarios():
     for study in gait:
         scenario = get_scenario(study.task["scenario"])
         assert study.bounds == dict(scenario.bounds), study.name
+
+
+def test_the_real_safe_set_reaches_the_optimizer():
+    from simreal.optimizer.daemon import make_optimizer
+
+    study = parse_study(BASE + "[safety]\nmax_real_cost = 40\nconfidence = 2.5\nstep = 0.1\n"
+                        "safe_start = { x1 = 0.25 }\n")
+    assert (study.safe_cost_limit, study.safe_confidence, study.safe_step) == (40.0, 2.5, 0.1)
+    opt = make_optimizer(study, seed=0)
+    assert opt.safety.max_cost == 40.0 and opt.safety.beta == 2.5 and opt.safety.step == 0.1
+    assert opt.safety.seeds.tolist() == [[0.25]]
+    assert make_optimizer(parse_study(BASE), seed=0).safety is None  # off unless the study asks

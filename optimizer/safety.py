@@ -1,0 +1,72 @@
+"""Where a real trial may go: the safe set of the real robot.
+
+A fall of the real robot is what the tool must not cause, and the places where it falls are often the
+places the simulator likes (the reality gap is largest where the gains are most aggressive). The fall
+classifier alone (`FallModel`) learns a gap-only fall only after the robot has fallen there. So real
+candidates are restricted, as in SafeOpt (Sui et al. 2015; Berkenkamp et al. 2016, "Safe controller
+optimization for quadrotors with Gaussian processes"), to the set where the GP of the real cost is
+confident that the walk stays well below a fall's cost:
+
+    S = {x : μ_real(x) + β σ_real(x) ≤ J_safe  and  ‖x − a‖ ≤ r for some a ∈ A} ∪ S₀,
+
+with μ_real, σ_real the posterior of J_real = J_sim + ε given the told trials only (a pending trial has
+no value yet and must not make a point look known), J_safe a cost no stable walk reaches and every fall
+exceeds, β the confidence (β = 3: P(J_real > J_safe) ≤ 0.14 % under the model), and S₀ the study's safe
+starting gains (typically the expert's: gains known to walk), A the anchors: S₀ and the real trials
+that stood, r the largest step from them (a fraction of each parameter's range, unit-cube distance).
+Before any real trial σ_real ≥ σ_ε everywhere, so S = S₀: the robot's first walk is at known-safe gains,
+and the set grows outwards from the real trials that stood, by as much as their evidence allows. A fall
+inside S raises μ_real nearby and shrinks S there.
+
+Why the step r as well as the bound: the costs jump at a fall (a walk costs 20–40, a fall 100), which a
+smooth GP cannot foresee, and with a heavy-tailed kernel (RQ, α = 0.25) one real walk that went better
+than the simulator predicted lowers μ_real far away. Measured on ankle2d (experiment harness, 2 seeds,
+110 iterations): β = 2 without a step let the second real trial jump half the box onto the simulator's
+plateau, where the robot fell (1 fall per seed); β = 3 without a step left the set so small that MF-ES
+sent only 4–8 real trials and recommended gains 14–59 % worse than the real optimum.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class SafeRealRegion:
+    """S = {x : μ_real + β σ_real ≤ J_safe} ∪ S₀. `seeds` are S₀ in unit-cube coordinates (m, d)."""
+
+    max_cost: float  # J_safe
+    beta: float = 3.0  # β
+    seeds: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
+    step: float | None = None  # r; None: no limit
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.max_cost):
+            raise ValueError(f"the safe cost limit must be finite, got {self.max_cost!r}")
+        if not (np.isfinite(self.beta) and self.beta >= 0):
+            raise ValueError(f"the safety confidence β must be ≥ 0, got {self.beta!r}")
+        if self.step is not None and not (np.isfinite(self.step) and self.step > 0):
+            raise ValueError(f"the safe step must be > 0, got {self.step!r}")
+        seeds = np.asarray(self.seeds, float)
+        if seeds.size and (seeds.ndim != 2 or np.any(seeds < 0) or np.any(seeds > 1)):
+            raise ValueError("safe starting points must lie inside the bounds")
+
+    def upper_bound(self, post, u: np.ndarray) -> np.ndarray:
+        """μ_real(u) + β σ_real(u) under `post` (the told-data posterior)."""
+        m, v = post.mean_var(np.atleast_2d(u), 1.0)
+        return m + self.beta * np.sqrt(np.maximum(v, 0.0))
+
+    def contains(self, post, u: np.ndarray, stood: np.ndarray | None = None) -> np.ndarray:
+        """Boolean mask: which points u (C, d) are in S without S₀ (bound and step); `stood`: the unit-cube
+        points of the real trials that did not fall (with S₀, the anchors of the step)."""
+        u = np.atleast_2d(u)
+        ok = self.upper_bound(post, u) <= self.max_cost
+        if self.step is not None:
+            anchors = [a for a in (self.seeds, stood) if a is not None and np.size(a)]
+            if not anchors:
+                return np.zeros(len(u), bool)
+            a = np.vstack(anchors)
+            near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
+            ok &= near
+        return ok

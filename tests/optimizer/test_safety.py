@@ -1,0 +1,81 @@
+"""The real robot's safe set: S = {μ_real + βσ_real ≤ J_safe, within r of an anchor} ∪ S₀."""
+import numpy as np
+import pytest
+
+from simreal.optimizer import MultiFidelityEntropySearch, NoFeasiblePoint
+from simreal.optimizer.safety import SafeRealRegion
+
+MODEL = dict(lengthscale_fraction=0.25, sigma_sim=20.0, sigma_error=15.0, mean_sim=40.0, mean_error=0.0,
+             noise_sim=0.5, noise_error=1.0, n_starts=64, n_representers=30, n_innovations=50)
+LIMIT = 45.0  # J_safe: the walks that matter cost less, every fall 100
+
+
+def f_sim(x: float) -> float:
+    """The simulator likes large gains: its optimum is at 0.8."""
+    return 20.0 + 60.0 * (x - 0.8) ** 2
+
+
+def f_real(x: float) -> tuple[float, bool]:
+    """The robot agrees up to 0.4; beyond, its cost rises (it starts to oscillate) and beyond 0.7 it falls."""
+    if x > 0.7:
+        return 100.0, True
+    return f_sim(x) + 250.0 * max(0.0, x - 0.4) ** 2 + 8.0 * max(0.0, 0.4 - x), False
+
+
+def _opt(**kw):
+    options = dict(MODEL, safe_cost_limit=LIMIT, safe_confidence=2.0, safe_starts=[[0.35]], safe_step=0.15)
+    options.update(kw)
+    return MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}, 0, **options)
+
+
+def _tell_sims(opt, n=12):
+    for x in np.linspace(0.0, 1.0, n):
+        opt.tell([x], "sim", f_sim(x))
+
+
+def test_the_first_real_trial_is_the_safe_start():
+    opt = _opt()
+    _tell_sims(opt)
+    s = opt.ask(fidelity="real")
+    assert s.fidelity == "real" and s.x[0] == pytest.approx(0.35)
+    # the simulator's optimum is no candidate yet: more than a step from the safe start
+    assert not opt.safety.contains(opt.gp.posterior(), np.array([[0.8]]), None)[0]
+
+
+def test_without_a_safe_start_the_robot_waits_for_evidence():
+    opt = _opt(safe_starts=None)
+    _tell_sims(opt)
+    with pytest.raises(NoFeasiblePoint, match="safe set"):
+        opt.ask(fidelity="real")
+    assert opt.ask().fidelity == "sim"  # an ask over both fidelities still gives a simulation
+
+
+def test_real_asks_stay_inside_the_safe_set_and_the_set_grows_from_walks_that_stood():
+    opt = _opt()
+    _tell_sims(opt)
+    stood, asked = [0.35], []
+    for _ in range(8):
+        s = opt.ask(fidelity="real")
+        x = float(s.x[0])
+        on_seed = abs(x - 0.35) < 1e-9
+        assert on_seed or opt.real_cost_bound([[x]])[0] <= LIMIT + 1e-9
+        assert min(abs(x - a) for a in stood) <= 0.15 + 1e-9  # one step from the seed or a walk that stood
+        y, fell = f_real(x)
+        opt.tell([x], "real", y, fell=fell)
+        asked.append(x)
+        if not fell:
+            stood.append(x)
+    assert max(asked) > 0.35 + 0.15  # the set grew beyond the first step
+
+
+def test_safe_set_settings_are_checked():
+    with pytest.raises(ValueError, match="need safe_cost_limit"):
+        MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}, safe_starts=[[0.5]])
+    with pytest.raises(ValueError, match="outside the bounds"):
+        _opt(safe_starts=[[1.5]])
+    with pytest.raises(ValueError, match="step"):
+        SafeRealRegion(50.0, 2.0, np.zeros((0, 1)), step=0.0)
+    with pytest.raises(ValueError, match="β"):
+        SafeRealRegion(50.0, -1.0)
+    with pytest.raises(ValueError, match="no safe set"):
+        MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}).real_cost_bound([[0.5]])
