@@ -33,7 +33,7 @@ def _walk(job: tuple[Any, dict[str, float], int]) -> dict:
     from simreal.workers.robot.direct import evaluate_direct
 
     scenario, params, seed = job
-    out = evaluate_direct(scenario, params, seed=seed, trace=True)
+    out = evaluate_direct(scenario, params, seed=seed, trace=True, restand=5)
     trace = out.pop("trace")
     out["seed"] = seed
     out["trace"] = {k: trace[k] for k in TRACE_KEYS if k in trace}

@@ -73,7 +73,7 @@ def walks(kind: str, scenario_name: str, params: dict[str, float], seed: int, n:
 
     rows = []
     for k in range(n):
-        r = evaluate_direct(scenario, params, seed=seed + k)
+        r = evaluate_direct(scenario, params, seed=seed + k, restand=5)
         rows.append({"cost": r["cost"], "penalty": r["penalty"], "fell": r["fell"]})
     return rows
 

@@ -70,3 +70,27 @@ def test_trace_has_the_estimate_and_the_truth_and_they_agree():
         err = tr[plane] - tr[f"true_{plane}"]
         assert np.abs(err).max() < 0.06, plane
         assert np.std(tr[plane]) > 2 * np.std(err)  # the estimate carries the motion, not just noise
+
+
+def test_a_robot_that_does_not_stand_upright_is_not_walked():
+    """Standing on a 0.2 rad slope the robot leans beyond the 0.1 rad readiness limit: the trial ends
+    before the gait starts, with a reason, in the safe state."""
+    from simreal.workers.robot.serial_plant import NotUpright
+
+    slope = RealityGap(ground_tilt=(0.0, 0.2))
+    with pytest.raises(NotUpright, match="does not stand upright .* reset it"):
+        evaluate_direct(SHORT, EXPERT, seed=0, gap=slope)
+    with pytest.raises(NotUpright):  # standing it up again does not help on a slope
+        evaluate_direct(SHORT, EXPERT, seed=0, gap=slope, restand=2)
+
+
+def test_a_stand_up_that_ends_on_the_toes_is_retried_with_a_fresh_draw():
+    """Seed 40900 (found by scanning 150 stand-ups, ≈ 3 % of which end leaning ≈ 0.17 rad forward on the
+    toes with the default gap) is refused as it stands; with restand the next draw stands and walks."""
+    from simreal.workers.robot.serial_plant import NotUpright
+
+    with pytest.raises(NotUpright, match="fused pitch \\+0\\.1"):
+        evaluate_direct(SHORT, EXPERT, seed=40900)
+    out = evaluate_direct(SHORT, EXPERT, seed=40900, restand=3)
+    assert out["restands"] == 1 and not out["fell"]
+    assert evaluate_direct(SHORT, EXPERT, seed=3, restand=3)["restands"] == 0

@@ -59,8 +59,32 @@ class EmulatedClock:
             self.t = round(self.t + CONTROL_DT, 9)
 
 
+RESTAND_SEED_STEP = 1_000_003  # a fresh stand-up draw per retry, far from the seeds of other walks
+
+
 def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: RealityGap | None = None,
-                    safe_state: str = "crouch", trace: bool = False) -> dict:
+                    safe_state: str = "crouch", trace: bool = False, restand: int = 0) -> dict:
+    """One real-fidelity walk on the emulated robot, faster than real time (see `_evaluate_once`).
+
+    restand: how often to stand the robot up again, with a fresh perturbation (seed + k·1 000 003), when
+    it did not stand upright (`NotUpright`) — what an operator does; the result says how often
+    ("restands"). With 0 the fault is raised, as in a real trial."""
+    from simreal.workers.robot.serial_plant import NotUpright
+
+    for k in range(restand + 1):
+        try:
+            out = _evaluate_once(scenario, params, seed + k * RESTAND_SEED_STEP, gap, safe_state, trace)
+        except NotUpright:
+            if k == restand:
+                raise
+            continue
+        out["restands"] = k
+        return out
+    raise AssertionError("unreachable")
+
+
+def _evaluate_once(scenario, params: dict[str, float], seed: int, gap: RealityGap | None,
+                   safe_state: str, trace: bool) -> dict:
     """One real-fidelity walk on the emulated robot, faster than real time.
 
     Returns the fields of a sim trial: cost, costs, fell, stability, penalty, distance_m (from the

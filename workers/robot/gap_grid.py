@@ -29,7 +29,7 @@ def measure(scenario_name: str, axes: dict[str, list[float]], seeds: list[int], 
     t0 = time.perf_counter()
     with SimTrialRunner(jobs) as runner:
         for params in points:
-            r = [evaluate_direct(scenario, params, seed=s) for s in seeds]
+            r = [evaluate_direct(scenario, params, seed=s, restand=5) for s in seeds]
             s_out = [runner.run(scenario, params, repeats=1, seed=s) for s in seeds]
             real.append(float(np.mean([x["cost"] for x in r])))
             sim.append(float(np.mean([x["cost"] for x in s_out])))

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from simreal.workers.gait.fused import fused_angles
 from simreal.workers.gait.joints import JOINT_INDEX, N_JOINTS
 from simreal.workers.gait.plant import CONTROL_DT, JointCommand, SensorState
 from simreal.workers.robot import protocol1 as p1
@@ -34,6 +35,10 @@ HARDWARE_ERRORS = 0x01 | 0x04 | 0x20  # input voltage, overheating, overload
 
 class PlantFault(Exception):
     """The plant stopped the robot for a safety reason (watchdog, link, servo error)."""
+
+
+class NotUpright(PlantFault):
+    """The robot did not stand upright after standing up: nothing walked; reset it and try again."""
 
 
 class PlantInterrupted(Exception):
@@ -83,6 +88,7 @@ class SerialPlant:
         max_bad_cycles: int = 5,
         ramp_s: float = 0.5,
         settle_s: float = 0.5,
+        ready_tilt_rad: float = 0.1,
         crouch_s: float = 1.0,
         boot_s: float = 1.0,
         interrupt: threading.Event | None = None,
@@ -103,6 +109,7 @@ class SerialPlant:
         self.imu_timeout_s = imu_timeout_s
         self.max_bad_cycles = max_bad_cycles
         self.ramp_s, self.settle_s, self.crouch_s = ramp_s, settle_s, crouch_s
+        self.ready_tilt_rad = ready_tilt_rad
         self.boot_s = boot_s  # how long servos may stay silent after the power write
         self.interrupt = interrupt or threading.Event()
         self.interrupt_reason = "interrupted"
@@ -153,6 +160,13 @@ class SerialPlant:
         for _ in range(max(1, round(self.settle_s / CONTROL_DT))):
             self._cycle()
             self.write(JointCommand(self.start_pose, np.ones(N_JOINTS)))
+        # a robot put down slightly off balance can end up leaning on its toes or heels (measured on the
+        # emulated robot: 0.17 rad forward in ≈ 3 % of stand-ups); walking from there is not the trial
+        tilt = fused_angles(self.filter.q)
+        if max(abs(tilt.pitch), abs(tilt.roll)) > self.ready_tilt_rad:
+            self.safe_stop()
+            raise NotUpright(f"the robot does not stand upright after standing up (fused pitch {tilt.pitch:+.2f}, "
+                             f"roll {tilt.roll:+.2f} rad; limit {self.ready_tilt_rad} rad): reset it and try again")
         self._t0 = self._next
         return self.read()
 
