@@ -257,7 +257,8 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                 s = opt.ask(fidelity=fid if method == "mfes" else "real",
                             max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
-                s = opt.ask(fidelity="sim")
+                # MF-ES simulates instead; real-only ES has nothing else: it asks without the fall gate
+                s = opt.ask(fidelity="sim") if method == "mfes" else opt.ask(fidelity="real")
             r = evaluate(s.fidelity, s.x)
             opt.tell(s.x, s.fidelity, r["cost"], fell=r["fell"])
             x, m, _ = opt.recommend()

@@ -18,7 +18,7 @@ or fall on the emulated robot, and its optimum moves to a softer P.
 Measured on the dense grids of `python -m simreal.report.experiment_cli ankle2d --grid 7 --grid-repeats 3`
 (7 × 7 over [0, 1.5] × [0, 0.3], 3 walks per point, 13 Dec 2026): the sim's arg-min (0.75, 0.2) costs
 17.9 in the sim and 38.2 on the emulated robot; the real arg-min (0.5, 0.1) costs 20.3 there (sim 20.0);
-the sim's whole plateau costs 25–85 on the robot (K_P 1.0, K_D 0.1: 2 falls in 3 walks). Zero gains:
+the sim's whole plateau costs 25–80 on the robot (K_P 1.0, K_D 0.1: 2 falls in 3 walks). Zero gains:
 30.6 sim, 35.8 real. Where both stand ε has mean +2.9 and std 15; the robot fell at 15 of 49 points,
 the sim at 7. With one cycle of latency (this gap's first default) the transferred sim optimum cost
 only 0.2 % more than the real optimum. `tests/robot/test_gap_moves_the_optimum.py` holds the ≥ 10 %
