@@ -328,15 +328,33 @@ class MultiFidelityEntropySearch:
 
     # ---- recommend and stop -------------------------------------------------------------------
     def recommend(self) -> tuple[np.ndarray, float, float]:
-        """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data."""
+        """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data.
+
+        With a safe set the minimizer is sought inside it (gains the robot has walked safely near; the
+        safe starts count), so that the recommendation is never a place the robot was not allowed to go;
+        without a safe set, or before it holds any point, over the whole box."""
         post = self.gp.posterior()
 
         def neg_mean(u: np.ndarray, _: tuple[float, ...]) -> np.ndarray:
             return -post.mean_var(u, 1.0)[0][:, None]
 
         data = self.gp.x if len(self.gp) else None
-        best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=data, n_starts=256,
-                        n_local=3, iters=12)
+        inside = self._real_feasibility(None) if self.safety is not None else None
+        best = None
+        if inside is not None:
+            starts = data if data is None or not len(self.safety.seeds) else np.vstack([data, self.safety.seeds])
+            best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
+                            n_local=3, iters=12, feasible={1.0: inside})
+            if len(self.safety.seeds):
+                vals = neg_mean(self.safety.seeds, (1.0,))[:, 0]
+                i = int(np.argmax(vals))
+                if vals[i] > best[1.0][1]:
+                    best[1.0] = (self.safety.seeds[i].copy(), float(vals[i]))
+            if not np.isfinite(best[1.0][1]):
+                best = None
+        if best is None:
+            best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=data, n_starts=256,
+                            n_local=3, iters=12)
         u = best[1.0][0]
         m, v = post.mean_var(u[None, :], 1.0)
         return self._from_unit(u), float(m[0]), float(np.sqrt(v[0]))

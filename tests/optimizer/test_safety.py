@@ -79,3 +79,18 @@ def test_safe_set_settings_are_checked():
         SafeRealRegion(50.0, -1.0)
     with pytest.raises(ValueError, match="no safe set"):
         MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}).real_cost_bound([[0.5]])
+
+
+def test_the_recommendation_stays_inside_the_safe_set():
+    """The simulator's optimum (0.8) is where the model's mean is lowest, but the robot has only walked
+    near the safe start: the recommendation is inside the set, not at 0.8; without a safe set it is."""
+    def prepared(**kw):
+        opt = _opt(**kw)
+        _tell_sims(opt)
+        opt.tell([0.35], "real", f_real(0.35)[0])
+        return opt
+
+    x_safe = prepared().recommend()[0][0]
+    x_free = prepared(safe_cost_limit=None, safe_starts=None, safe_step=None).recommend()[0][0]
+    assert abs(x_safe - 0.35) <= 0.15 + 1e-6
+    assert x_free > 0.6
