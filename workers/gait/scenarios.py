@@ -41,6 +41,10 @@ seed 1):
   2.0 falls 2/3; without ankle gains arm D 0.6 falls 1/3, 1.5 falls 3/3. Bounds (6, 1.5) and an arm
   limit of ±1.2 rad therefore put the falls inside the box on the arm axes too; the interior optimum is
   the ankle's, with a small arm D. (With the first bounds (3, 0.6) and ±0.4 rad the arms did nothing.)
+  On the experiment's 4⁴ grids (2 walks per point, 13 Dec 2026): at ankle (0.5, 0.1) arm D 1.0 costs
+  18.9 against 20.3 without in the sim, and 19.3 against 25.3 on the emulated robot (−24 %: with its
+  30 ms of latency the arms' damping matters more); arm P 6 falls in both; 90 of 256 sim points and 142
+  of 256 robot points have falls. Zero gains: 28.6 sim, 33.7 robot.
 """
 from __future__ import annotations
 
