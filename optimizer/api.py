@@ -60,6 +60,16 @@ class _Told:
     fell: bool
 
 
+def _consider_seeds(best: dict, fn, seeds: np.ndarray) -> None:
+    """S₀ belongs to the safe set whatever the bound says: the best seed replaces best[1.0] (real) when
+    fn scores it higher."""
+    if len(seeds):
+        vals = fn(seeds, (1.0,))[:, 0]
+        i = int(np.argmax(vals))
+        if vals[i] > best[1.0][1]:
+            best[1.0] = (seeds[i].copy(), float(vals[i]))
+
+
 class MultiFidelityEntropySearch:
     """MF-ES over a box. Inputs are scaled to the unit cube internally; lengthscales are range fractions."""
 
@@ -240,7 +250,7 @@ class MultiFidelityEntropySearch:
             checks.append(lambda u: safety.contains(told_post, u, stood.reshape(-1, self.dim)))
         if not checks:
             return None
-        return lambda u: np.logical_and.reduce([c(u) for c in checks]) if len(checks) > 1 else checks[0](u)
+        return lambda u: np.logical_and.reduce([c(u) for c in checks])
 
     def _posterior(self, with_pending: bool = True):
         if with_pending and self._pending:
@@ -275,16 +285,11 @@ class MultiFidelityEntropySearch:
         deltas = tuple(FIDELITIES[n] for n in names)
         best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=es.z, n_starts=self.n_starts,
                         feasible=feasible)
-        if "real" in names and self.safety is not None and len(self.safety.seeds):
-            # S₀ always belongs to the safe set (the fall gate still applies): compete as candidates
-            seeds = self.safety.seeds
-            if max_fall_probability is not None:
+        if "real" in names and self.safety is not None:
+            seeds = self.safety.seeds  # the fall gate applies to S₀ too
+            if max_fall_probability is not None and len(seeds):
                 seeds = seeds[self._fall_prob_unit(seeds) <= float(max_fall_probability)]
-            if len(seeds):
-                vals = es.delta_h(seeds, (1.0,))[:, 0]
-                i = int(np.argmax(vals))
-                if vals[i] > best[1.0][1]:
-                    best[1.0] = (seeds[i].copy(), float(vals[i]))
+            _consider_seeds(best, es.delta_h, seeds)
         t2 = time.perf_counter()
         raw = {n: best[FIDELITIES[n]][1] for n in names}
         per_cost = {n: raw[n] / self.costs[n] for n in names}
@@ -345,11 +350,7 @@ class MultiFidelityEntropySearch:
             starts = data if data is None or not len(self.safety.seeds) else np.vstack([data, self.safety.seeds])
             best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})
-            if len(self.safety.seeds):
-                vals = neg_mean(self.safety.seeds, (1.0,))[:, 0]
-                i = int(np.argmax(vals))
-                if vals[i] > best[1.0][1]:
-                    best[1.0] = (self.safety.seeds[i].copy(), float(vals[i]))
+            _consider_seeds(best, neg_mean, self.safety.seeds)
             if not np.isfinite(best[1.0][1]):
                 best = None
         if best is None:

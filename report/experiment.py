@@ -183,6 +183,7 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
 # ---------------------------------------------------------------------- one method, one seed
 def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, Any]:
     """The optimizer's settings: the shipped study's, else a prior from the grids (see the module doc)."""
+    from simreal.optimizer.daemon import safety_options
     from simreal.studies import StudyError, load_study
 
     try:
@@ -194,8 +195,6 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
     m = study.model
     model = {k: getattr(m, k) for k in ("lengthscale_fraction", "alpha", "sigma_sim", "sigma_error", "mean_sim",
                                         "mean_error", "noise_sim", "noise_error")}
-    from simreal.optimizer.daemon import safety_options
-
     return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
             "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
             "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},

@@ -71,16 +71,17 @@ def evaluate_direct(scenario, params: dict[str, float], seed: int = 0, gap: Real
     ("restands"). With 0 the fault is raised, as in a real trial."""
     from simreal.workers.robot.serial_plant import NotUpright
 
-    for k in range(restand + 1):
+    k = 0
+    while True:
         try:
             out = _evaluate_once(scenario, params, seed + k * RESTAND_SEED_STEP, gap, safe_state, trace)
         except NotUpright:
             if k == restand:
                 raise
+            k += 1
             continue
         out["restands"] = k
         return out
-    raise AssertionError("unreachable")
 
 
 def _evaluate_once(scenario, params: dict[str, float], seed: int, gap: RealityGap | None,

@@ -164,9 +164,9 @@ class SerialPlant:
         # emulated robot: 0.17 rad forward in ≈ 3 % of stand-ups); walking from there is not the trial
         tilt = fused_angles(self.filter.q)
         if max(abs(tilt.pitch), abs(tilt.roll)) > self.ready_tilt_rad:
-            self.safe_stop()
-            raise NotUpright(f"the robot does not stand upright after standing up (fused pitch {tilt.pitch:+.2f}, "
-                             f"roll {tilt.roll:+.2f} rad; limit {self.ready_tilt_rad} rad): reset it and try again")
+            self._fault(f"the robot does not stand upright after standing up (fused pitch {tilt.pitch:+.2f}, "
+                        f"roll {tilt.roll:+.2f} rad; limit {self.ready_tilt_rad} rad): reset it and try again",
+                        NotUpright)
         self._t0 = self._next
         return self.read()
 
@@ -277,6 +277,6 @@ class SerialPlant:
             self._fault(f"watchdog: checksum errors in {self._bad_cycles} consecutive cycles "
                         f"({errors} in all)")
 
-    def _fault(self, reason: str) -> None:
+    def _fault(self, reason: str, error: type[PlantFault] = PlantFault) -> None:
         self.safe_stop()
-        raise PlantFault(reason)
+        raise error(reason)
