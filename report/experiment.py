@@ -52,6 +52,7 @@ class ExperimentConfig:
     eval_walks: int = 10
     jobs: int = 2
     methods: tuple[str, ...] = ("mfes", "es_real", "random")
+    overrides: tuple[str, ...] = ()  # study keys set for this experiment, "KEY=VALUE" as `simreal run --set`
 
     def real_budget(self, dim: int) -> int:
         return self.max_real if self.max_real is not None else (25 if dim <= 2 else 35)
@@ -184,11 +185,13 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
 def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, Any]:
     """The optimizer's settings: the shipped study's, else a prior from the grids (see the module doc)."""
     from simreal.optimizer.daemon import safety_options
-    from simreal.studies import StudyError, load_study
+    from simreal.studies import StudyError, load_study, parse_override
 
     try:
-        study = load_study(cfg.scenario)
+        study = load_study(cfg.scenario, dict(parse_override(o) for o in cfg.overrides) or None)
     except StudyError:
+        if cfg.overrides:
+            raise
         model = {"lengthscale_fraction": 0.125, "alpha": 0.25, **prior_from_grids(sim, real, cfg.sim_repeats)}
         return {"model": model, "threshold": 1e-3 if cfg.threshold is None else cfg.threshold,
                 "max_fall_probability": 0.2, "costs": {"sim": 10.0, "real": 50.0}, "source": "grids"}
@@ -197,8 +200,9 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
                                         "mean_error", "noise_sim", "noise_error")}
     return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
             "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
+            "max_sim_trials": study.budget.max_sim_trials,
             "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},
-            "source": f"studies/{cfg.scenario}.toml"}
+            "source": f"studies/{cfg.scenario}.toml" + "".join(f" --set {o}" for o in cfg.overrides)}
 
 
 def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: dict[str, float]):
@@ -245,17 +249,21 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
         costs = dict(w) if method == "mfes" else {"real": w["real"]}
         opt = _optimizer(cfg, bounds, prior, seed, costs)
         real_limit = budget if method == "mfes" else cfg.es_real_trials
+        max_sim = prior.get("max_sim_trials")  # the study's sim budget: then the robot's turn, as in the daemon
         while True:
             n_real = sum(t["fidelity"] == "real" for t in trials)
+            sim_left = max_sim is None or len(trials) - n_real < max_sim
             if method == "es_real" and n_real >= real_limit:
                 break
-            if method == "mfes" and (opt.should_stop() or len(trials) >= cfg.max_iterations):
+            if method == "mfes" and (opt.should_stop() or len(trials) >= cfg.max_iterations
+                                     or (not sim_left and n_real >= real_limit)):
                 break
+            fid = "real" if method == "es_real" or not sim_left else (None if n_real < real_limit else "sim")
             try:
-                fid = None if n_real < real_limit else "sim"
-                s = opt.ask(fidelity=fid if method == "mfes" else "real",
-                            max_fall_probability=prior["max_fall_probability"])
+                s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
+                if method == "mfes" and not sim_left:
+                    break  # nothing safe for the robot and no simulation left: the run ends
                 # MF-ES simulates instead; real-only ES has nothing else: it asks without the fall gate
                 s = opt.ask(fidelity="sim") if method == "mfes" else opt.ask(fidelity="real")
             r = evaluate(s.fidelity, s.x)
@@ -324,11 +332,19 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
         sets[f"{method}/{seed}"] = r["final"]
     path = out / "evaluation.json"
     evaluation = json.loads(path.read_text()) if path.is_file() else {}
-    todo = [k for k in sets if k not in evaluation or evaluation[k]["params"] != sets[k]
-            or len(evaluation[k]["walks"]) != cfg.eval_walks]
-    log(f"final walks: {len(todo)} sets × {cfg.eval_walks}")
-    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0, cfg.eval_walks) for k in todo], cfg.jobs)
-    for k, rows in zip(todo, done):
+    # Walk seeds are EVAL_SEED0 + k for every set: a set whose gains did not change keeps the walks it has
+    # (the first n of them when fewer are asked for) and walks only the seeds it lacks.
+    kept: dict[str, list[dict]] = {}
+    for k in sets:
+        if k in evaluation and evaluation[k]["params"] == sets[k]:
+            kept[k] = evaluation[k]["walks"][:cfg.eval_walks]
+    todo = [(k, len(kept.get(k, []))) for k in sets if len(kept.get(k, [])) < cfg.eval_walks]
+    log(f"final walks: {len(todo)} sets to {cfg.eval_walks} walks ({sum(cfg.eval_walks - h for _, h in todo)} walks)")
+    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0 + have, cfg.eval_walks - have)
+                                  for k, have in todo], cfg.jobs)
+    for (k, _), rows in zip(todo, done):
+        kept[k] = kept.get(k, []) + rows
+    for k, rows in kept.items():
         evaluation[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
     _write_json(path, evaluation)
     result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],

@@ -31,6 +31,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--walks", type=int, default=10, help="final walks per parameter set (10)")
     parser.add_argument("--jobs", type=int, default=2, help="processes (2)")
     parser.add_argument("--methods", default="mfes,es_real,random", help="comma-separated subset")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a key of the scenario's study for MF-ES, e.g. --set safety.confidence=3 "
+                             "(repeatable; use a fresh --out: cached runs are not redone)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,6 +52,13 @@ def run(args: argparse.Namespace) -> int:
     if args.walks < 2:
         print("error: --walks must be ≥ 2 (a confidence interval needs two walks)", file=sys.stderr)
         return 2
+    from simreal.studies import StudyError, load_study, parse_override
+
+    try:
+        load_study(args.scenario, dict(parse_override(o) for o in args.set) or None)
+    except (StudyError, ValueError) as exc:
+        print(f"error: --set: {exc}", file=sys.stderr)
+        return 2
     grid = args.grid if args.grid is not None else (9 if args.scenario == "ankle2d" else 4)
     if grid < 2:
         print("error: --grid must be ≥ 2", file=sys.stderr)
@@ -59,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
                            min_iterations=min(args.min_iterations, args.max_iterations),
                            threshold=args.threshold, max_real=args.max_real, es_real_trials=args.es_real_trials,
                            random_trials=args.random_trials, eval_walks=args.walks,
-                           jobs=args.jobs, methods=methods)
+                           jobs=args.jobs, methods=methods, overrides=tuple(args.set))
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
     result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(json.dumps(result["targets"], indent=1))

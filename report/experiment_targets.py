@@ -5,9 +5,11 @@ With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
   1 − J̄_opt/J̄_zero and the most any gains could gain over expert, 1 − J̄_opt/J̄_expert
-- real trials ≤ 25 (2D) / 35 (4D), and ≤ half of what real-only ES needs to reach the same cost
-  (the first real trial after which ES's recommendation, valued on the interpolated real grid, is within
-  2% of MF-ES's final recommendation valued the same way; only when MF-ES is within 5% of the optimum)
+- real trials ≤ 25 (2D) / 35 (4D), and ≤ half of what real-only ES needs to reach the same cost: the
+  level is MF-ES's final recommendation valued on the interpolated real grid, +2%; each method "needs" the
+  real trials after which its own recommendation, valued the same way, first reached that level (ES that
+  never did within its budget B needs > B, counted as B + 1). Only a run within 5% of the optimum counts.
+  Beside it, the plainer comparison of everything MF-ES spent (its whole budget) with ES's need.
 - no fall of the real robot during MF-ES; the random search's falls counted
 - the gap matters: J̄_simopt ≥ 1.10 J̄_opt
 """
@@ -62,8 +64,11 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
             row["mfes_real_trials_to_same_cost"] = es_trials_to_reach(run["trace"], level)
             # ES that never got there within its budget needs more than the budget: compare with that
             need_bound = need if need is not None else es["real_trials"] + 1
+            mine = row["mfes_real_trials_to_same_cost"]
             # only a recommendation that reached the optimum (within 5%) counts as having reached "the same cost"
-            row["at_most_half_of_es"] = row["within_5pct_of_optimum"] and run["real_trials"] <= 0.5 * need_bound
+            row["at_most_half_of_es"] = (row["within_5pct_of_optimum"] and mine is not None
+                                         and mine <= 0.5 * need_bound)
+            row["spent_at_most_half_of_es"] = row["within_5pct_of_optimum"] and run["real_trials"] <= 0.5 * need_bound
         per_seed.append(row)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
@@ -79,7 +84,7 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
         for k in ("cost", "gap_to_optimum_pct", "improvement_over_expert_pct", "real_trials"):
             out[f"median_{k}"] = float(np.median([r[k] for r in per_seed]))
         for k in ("within_5pct_of_optimum", "better_than_expert_beyond_ci", "better_than_sim_optimal_beyond_ci",
-                  "real_trials_within_budget", "at_most_half_of_es"):
+                  "real_trials_within_budget", "at_most_half_of_es", "spent_at_most_half_of_es"):
             out[f"seeds_{k}"] = f"{sum(bool(r.get(k)) for r in per_seed)}/{len(per_seed)}"
         out["mfes_real_falls"] = int(sum(r["real_falls"] for r in per_seed))
     return out

@@ -47,26 +47,36 @@ def _set(mean, ci, stab=None, falls=0):
 
 def test_targets_verdicts_follow_the_walks() -> None:
     ev = {"real_optimum": _set(20.0, 0.5), "expert": _set(25.0, 0.5, stab=24.0), "zero": _set(30.0, 0.8),
-          "sim_optimal": _set(23.0, 0.5), "mfes/0": _set(20.8, 0.4, stab=19.8), "mfes/1": _set(22.5, 0.6)}
+          "sim_optimal": _set(23.0, 0.5), "mfes/0": _set(20.8, 0.4, stab=19.8), "mfes/1": _set(22.5, 0.6),
+          "mfes/2": _set(20.5, 0.4)}
     trace_mfes = [{"real": 3, "j_real": 24.0}, {"real": 8, "j_real": 21.0}]
     trace_es = [{"real": k, "j_real": 30.0 - k * 0.4} for k in range(1, 31)]  # reaches 21.42 at k = 22
     runs = {("mfes", 0): {"real_trials": 8, "sim_trials": 40, "real_falls": 0, "sim_falls": 3, "trace": trace_mfes},
             ("mfes", 1): {"real_trials": 12, "sim_trials": 30, "real_falls": 1, "sim_falls": 0, "trace": trace_mfes},
             ("es_real", 0): {"real_trials": 30, "trace": trace_es},
+            # seed 2: MF-ES got to its final level after 4 of its 25 real trials; ES never did in 30
+            ("mfes", 2): {"real_trials": 25, "sim_trials": 100, "real_falls": 0, "sim_falls": 0,
+                          "trace": [{"real": 1, "j_real": 30.0}, {"real": 4, "j_real": 20.1}, {"real": 25, "j_real": 20.0}]},
+            ("es_real", 2): {"real_trials": 30, "trace": [{"real": k, "j_real": 25.0} for k in range(1, 31)]},
             ("random", 0): {"real_falls": 2}}
     out = targets({"evaluation": ev}, runs, dim=2)
-    s0, s1 = out["mfes"]
+    s0, s1, s2 = out["mfes"]
     assert s0["within_5pct_of_optimum"] and not s1["within_5pct_of_optimum"]  # 20.8 ≤ 21 < 22.5
     assert s0["better_than_expert_beyond_ci"] and s0["better_than_sim_optimal_beyond_ci"]  # 4.2 > 0.9, 2.2 > 0.9
     assert s1["better_than_expert_beyond_ci"] and not s1["better_than_sim_optimal_beyond_ci"]  # 0.5 < 1.1
     assert s0["improvement_over_expert_pct"] == pytest.approx(100 * (1 - 20.8 / 25.0))
     assert s0["improvement_over_expert_no_penalty_pct"] == pytest.approx(100 * (1 - 19.8 / 24.0))
     assert s0["es_real_trials_to_same_cost"] == es_trials_to_reach(trace_es, 21.0 * 1.02) == 22
-    assert s0["at_most_half_of_es"]  # 8 ≤ 11
+    assert s0["mfes_real_trials_to_same_cost"] == 8
+    assert s0["at_most_half_of_es"] and s0["spent_at_most_half_of_es"]  # 8 ≤ 11
+    # needed 4 against ES's > 30 (counted 31): half of it; but the 25 it spent are more than 15.5
+    assert s2["mfes_real_trials_to_same_cost"] == 4 and s2["es_real_trials_to_same_cost"] is None
+    assert s2["at_most_half_of_es"] and not s2["spent_at_most_half_of_es"]
     assert "es_real_trials_to_same_cost" not in s1  # no real-only ES run with seed 1
     assert out["range_zero_to_optimum_pct"] == pytest.approx(100 * (1 - 20 / 30))
     assert out["most_possible_over_expert_pct"] == pytest.approx(20.0)
     assert out["sim_optimal_over_optimum_pct"] == pytest.approx(15.0) and out["gap_matters"]
     assert out["random_search_falls"] == {"random/0": 2} and out["mfes_real_falls"] == 1
-    assert out["seeds_within_5pct_of_optimum"] == "1/2"
+    assert out["seeds_within_5pct_of_optimum"] == "2/3" and out["seeds_at_most_half_of_es"] == "2/3"
+    assert out["seeds_spent_at_most_half_of_es"] == "1/3"
     assert es_trials_to_reach(trace_es, 10.0) is None

@@ -128,3 +128,21 @@ def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, t
     assert real, "the robot was used"
     assert all(t.params["x1"] < 0.85 for t in real), [t.params for t in real]
     assert not any(t.fell for t in real)
+
+
+def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(system, tmp_path):
+    # The asynchronous schedule fills every sim slot at once and the robot walks only when its ΔH/w wins;
+    # with a sim budget the iterations left after it are the robot's (the main job's 125 sim + 25 real).
+    study = tmp_path / "share.toml"
+    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
+                     .replace('name = "forrester"', 'name = "share"')
+                     .replace("min_iterations = 20", "min_iterations = 14")
+                     .replace("max_iterations = 60", "max_iterations = 14\n\n[budget]\nmax_sim_trials = 6"))
+    system.start(sim_delay=0.2, real_delay=0.3)
+    _wait(system.optimize(study), 240, system.tmp / "daemon.log")
+    trials = system.trials()
+    done = {f: [t for t in trials if t.fidelity == f and t.state == "done"] for f in ("sim", "real")}
+    assert len(done["sim"]) == 6 and len(done["real"]) == 8, {f: len(v) for f, v in done.items()}
+    assert system.result()["stopped_by"] == "max_iterations"
+    last_sim = max(t.created for t in done["sim"])
+    assert sum(t.created > last_sim for t in done["real"]) >= 8 - 3  # most real trials after the sims ran out

@@ -1,0 +1,49 @@
+"""The experiment end to end at toy size: real PyBullet walks on both fidelities, the study overrides
+reaching MF-ES, and final walks extended instead of redone when more are asked for."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from simreal.report.experiment import EVAL_SEED0, ExperimentConfig, run_experiment
+from simreal.report.experiment_cli import main as experiment_main
+
+TOY = dict(scenario="ankle2d", seeds=(0,), grid=2, grid_repeats=1, sim_repeats=1, max_iterations=3,
+           min_iterations=1, max_real=1, es_real_trials=1, random_trials=1, jobs=2)
+
+
+@pytest.mark.slow
+def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None:
+    cfg = ExperimentConfig(**TOY, eval_walks=2, overrides=("safety.confidence=3.5", "safety.step=0.05"))
+    first = run_experiment(cfg, tmp_path, log=lambda _: None)
+    assert first["prior"]["safety"]["safe_confidence"] == 3.5 and first["prior"]["safety"]["safe_step"] == 0.05
+    assert "--set safety.confidence=3.5" in first["prior"]["source"]
+    runs = first["runs"]
+    assert runs["mfes/0"]["real_trials"] <= 1 and runs["mfes/0"]["real_trials"] + runs["mfes/0"]["sim_trials"] == 3
+    assert runs["es_real/0"]["real_trials"] == 1 and runs["random/0"]["real_trials"] == 1
+    ev1 = json.loads((tmp_path / "evaluation.json").read_text())
+    assert all(len(v["walks"]) == 2 for v in ev1.values())
+
+    more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides)
+    run_experiment(more, tmp_path, log=lambda _: None)
+    ev2 = json.loads((tmp_path / "evaluation.json").read_text())
+    assert set(ev2) == set(ev1)
+    for key, v in ev2.items():
+        assert v["walks"][:2] == ev1[key]["walks"]  # kept, not walked again
+        assert len(v["walks"]) == 3 and v["walks"][2]["cost"] > 0
+        assert v["summary"]["n"] == 3
+    # the third walk is the one the seed EVAL_SEED0 + 2 gives: walking it alone reproduces it
+    from simreal.report.experiment import walks
+
+    expert = ev2["expert"]
+    assert walks("real", "ankle2d", expert["params"], EVAL_SEED0 + 2, 1)[0]["cost"] == pytest.approx(
+        expert["walks"][2]["cost"])
+
+
+def test_experiment_cli_refuses_a_bad_override(tmp_path, capsys) -> None:
+    assert experiment_main(["ankle2d", "--out", str(tmp_path), "--set", "safety.confidence=-1"]) == 2
+    assert "safety.confidence" in capsys.readouterr().err
+    assert experiment_main(["ankle2d", "--out", str(tmp_path), "--set", "safety.no_such_key=1"]) == 2
+    assert "no_such_key" in capsys.readouterr().err
+    assert not (tmp_path / "experiment.json").exists()
