@@ -14,7 +14,10 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    probability ≤ the study's threshold (the sim trials' fall model) and, when the study has one, to the
    real safe set (optimizer/safety.py: the expert's gains first, then where μ_real + βσ_real ≤ J_safe
    within a step of a real trial that stood). The robot walks only if
-   ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear;
+   ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear. Once
+   the study's sim budget (`budget.max_sim_trials`) is spent the ask is over the real fidelity alone, so
+   the iterations left are the robot's: with parallel simulations and one slow robot the sims would
+   otherwise take nearly all of `max_iterations` (ankle2d: 143 of 150 before the cap, 125 + 25 with it);
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 
