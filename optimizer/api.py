@@ -246,11 +246,22 @@ class MultiFidelityEntropySearch:
             checks.append(lambda u: self._fall_prob_unit(u) <= p_max)
         if self.safety is not None:
             told_post, safety = self.gp.posterior(), self.safety  # told data only: pending has no value
-            stood = np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell])
-            checks.append(lambda u: safety.contains(told_post, u, stood.reshape(-1, self.dim)))
+            stood = self._stood()
+            checks.append(lambda u: safety.contains(told_post, u, stood))
         if not checks:
             return None
         return lambda u: np.logical_and.reduce([c(u) for c in checks])
+
+    def _stood(self) -> np.ndarray:
+        """The unit-cube points of the real trials that did not fall (the safe set's anchors besides S₀)."""
+        return np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell]).reshape(
+            -1, self.dim)
+
+    def _safe_candidates(self, rng: np.random.Generator) -> np.ndarray | None:
+        """Starts inside the safe set's step balls (SafeRealRegion.sample_near), or None without a step."""
+        if self.safety is None or self.safety.step is None:
+            return None
+        return self.safety.sample_near(rng, self._stood(), n=max(64, self.n_starts // 2))
 
     def _posterior(self, with_pending: bool = True):
         if with_pending and self._pending:
@@ -283,7 +294,11 @@ class MultiFidelityEntropySearch:
         if real_ok is not None:
             feasible[1.0] = real_ok
         deltas = tuple(FIDELITIES[n] for n in names)
-        best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=es.z, n_starts=self.n_starts,
+        starts = es.z
+        near = self._safe_candidates(rng) if "real" in names else None
+        if near is not None and len(near):
+            starts = np.vstack([starts, near])
+        best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=starts, n_starts=self.n_starts,
                         feasible=feasible)
         if "real" in names and self.safety is not None:
             seeds = self.safety.seeds  # the fall gate applies to S₀ too
@@ -347,7 +362,8 @@ class MultiFidelityEntropySearch:
         inside = self._real_feasibility(None) if self.safety is not None else None
         best = None
         if inside is not None:
-            starts = data if data is None or not len(self.safety.seeds) else np.vstack([data, self.safety.seeds])
+            parts = [p for p in (data, self.safety.seeds, self._safe_candidates(self._rng(2))) if p is not None and len(p)]
+            starts = np.vstack(parts) if parts else None
             best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})
             _consider_seeds(best, neg_mean, self.safety.seeds)

@@ -23,7 +23,14 @@ smooth GP cannot foresee, and with a heavy-tailed kernel (RQ, α = 0.25) one rea
 than the simulator predicted lowers μ_real far away. Measured on ankle2d (experiment harness, 2 seeds,
 110 iterations): β = 2 without a step let the second real trial jump half the box onto the simulator's
 plateau, where the robot fell (1 fall per seed); β = 3 without a step left the set so small that MF-ES
-sent only 4–8 real trials and recommended gains 14–59 % worse than the real optimum.
+sent only 4–8 real trials and recommended gains 14–59 % worse than the real optimum. With the step r =
+0.1, β = 3 instead of 2 (4 seeds, 150 iterations) changed nothing: 5 falls in 100 real trials either way.
+
+What the set cannot see: on the emulated robot the gains next to the real optimum that walk best (K_P
+0.6–0.8, K_D 0.05–0.1: walks of 20–25 when they stand) fall in 5–25 % of walks, abruptly (a growing
+pitch oscillation after a push, from an ordinary walk). A walk that stood there looks safe to a cost
+model; only a fall tells, and the fall classifier learns from a handful of them. Most of MF-ES's
+remaining falls are there.
 """
 from __future__ import annotations
 
@@ -57,16 +64,36 @@ class SafeRealRegion:
         m, v = post.mean_var(np.atleast_2d(u), 1.0)
         return m + self.beta * np.sqrt(np.maximum(v, 0.0))
 
+    def anchors(self, stood: np.ndarray | None) -> np.ndarray:
+        """A: S₀ and the real trials that stood (unit cube), the centres the step r is measured from."""
+        parts = [np.atleast_2d(a) for a in (self.seeds, stood) if a is not None and np.size(a)]
+        return np.vstack(parts) if parts else np.empty((0, self.seeds.shape[1] if self.seeds.ndim == 2 else 0))
+
+    def sample_near(self, rng: np.random.Generator, stood: np.ndarray | None, n: int = 128) -> np.ndarray:
+        """n candidates drawn uniformly from the balls of radius r around the anchors (clipped to the cube).
+
+        The acquisition's uniform starts almost never land there once d > 2 — a ball of radius 0.1 holds
+        3 % of the unit square but 0.05 % of the 4-cube — so without these the only real candidates the
+        optimizer saw in 4D were S₀ itself."""
+        a = self.anchors(stood)
+        if self.step is None or not len(a) or n < 1:
+            return np.empty((0, a.shape[1] if a.ndim == 2 else 0))
+        d = a.shape[1]
+        centres = a[rng.integers(len(a), size=n)]
+        direction = rng.normal(size=(n, d))
+        direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+        radius = self.step * rng.uniform(size=(n, 1)) ** (1.0 / d)
+        return np.clip(centres + radius * direction, 0.0, 1.0)
+
     def contains(self, post, u: np.ndarray, stood: np.ndarray | None = None) -> np.ndarray:
         """Boolean mask: which points u (C, d) are in S without S₀ (bound and step); `stood`: the unit-cube
         points of the real trials that did not fall (with S₀, the anchors of the step)."""
         u = np.atleast_2d(u)
         ok = self.upper_bound(post, u) <= self.max_cost
         if self.step is not None:
-            anchors = [a for a in (self.seeds, stood) if a is not None and np.size(a)]
-            if not anchors:
+            a = self.anchors(stood)
+            if not len(a):
                 return np.zeros(len(u), bool)
-            a = np.vstack(anchors)
             near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
             ok &= near
         return ok

@@ -94,3 +94,32 @@ def test_the_recommendation_stays_inside_the_safe_set():
     x_free = prepared(safe_cost_limit=None, safe_starts=None, safe_step=None).recommend()[0][0]
     assert abs(x_safe - 0.35) <= 0.15 + 1e-6
     assert x_free > 0.6
+
+
+def test_in_4d_the_safe_set_grows_past_the_safe_start():
+    # A ball of radius 0.1 holds 0.05 % of the 4-cube: uniform starts alone never land in it, and the only
+    # real candidate was S₀ again (the 4D scenario's MF-ES sent the robot 2 trials in 200 iterations).
+    start = [0.3, 0.3, 0.3, 0.3]
+    opt = MultiFidelityEntropySearch([(0.0, 1.0)] * 4, {"sim": 1.0, "real": 5.0}, 0, **dict(
+        MODEL, safe_cost_limit=60.0, safe_confidence=2.0, safe_starts=[start], safe_step=0.1))
+    rng = np.random.default_rng(0)
+    for x in rng.uniform(size=(40, 4)):
+        opt.tell(x, "sim", 20.0 + 40.0 * float(np.sum((x - 0.6) ** 2)))
+    opt.tell(start, "real", 20.0 + 40.0 * 4 * 0.09 + 2.0)
+    s = opt.ask(fidelity="real")
+    step = float(np.linalg.norm(np.asarray(s.x) - start))
+    assert 1e-6 < step <= 0.1 + 1e-9, s.x  # a new point, within the step of the walk that stood
+    assert opt.real_cost_bound([s.x])[0] <= 60.0
+    x, _, _ = opt.recommend()
+    assert float(np.linalg.norm(np.asarray(x) - start)) <= 0.1 + 1e-9
+
+
+def test_samples_near_the_anchors_lie_in_their_balls():
+    region = SafeRealRegion(50.0, 2.0, seeds=np.array([[0.5, 0.5, 0.5]]), step=0.2)
+    stood = np.array([[0.95, 0.95, 0.95]])
+    u = region.sample_near(np.random.default_rng(1), stood, n=500)
+    dist = np.sqrt(((u[:, None, :] - region.anchors(stood)[None]) ** 2).sum(-1)).min(1)
+    assert u.shape == (500, 3) and np.all(dist <= 0.2 + 1e-12) and np.all((u >= 0) & (u <= 1))
+    near_seed = np.linalg.norm(u - 0.5, axis=1) <= 0.2
+    assert 150 < near_seed.sum() < 350  # both anchors are used
+    assert len(SafeRealRegion(50.0, 2.0, seeds=np.array([[0.5, 0.5, 0.5]])).sample_near(np.random.default_rng(1), stood)) == 0
