@@ -254,16 +254,21 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
             n_real = sum(t["fidelity"] == "real" for t in trials)
             sim_left = max_sim is None or len(trials) - n_real < max_sim
             if method == "es_real" and n_real >= real_limit:
+                stopped_by = "budget"
                 break
-            if method == "mfes" and (opt.should_stop() or len(trials) >= cfg.max_iterations
-                                     or (not sim_left and n_real >= real_limit)):
-                break
+            if method == "mfes":
+                stopped_by = ("max_iterations" if len(trials) >= cfg.max_iterations
+                              else "entropy" if opt.should_stop()
+                              else "budget" if not sim_left and n_real >= real_limit else None)
+                if stopped_by:
+                    break
             fid = "real" if method == "es_real" or not sim_left else (None if n_real < real_limit else "sim")
             try:
                 s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
                 if method == "mfes" and not sim_left:
-                    break  # nothing safe for the robot and no simulation left: the run ends
+                    stopped_by = "no safe real candidate and no simulation left"
+                    break
                 # MF-ES simulates instead; real-only ES has nothing else: it asks without the fall gate
                 s = opt.ask(fidelity="sim") if method == "mfes" else opt.ask(fidelity="real")
             r = evaluate(s.fidelity, s.x)
@@ -272,6 +277,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
             note(x, m)
         final = opt.recommend()[0]
     elif method == "random":
+        stopped_by = "budget"
         rs = GreedyRandomSearch(bounds, seed)
         for _ in range(cfg.random_trials):
             x = rs.ask()
@@ -280,7 +286,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
         final = rs.best_x
     else:
         raise ValueError(f"unknown method {method!r}")
-    return {"method": method, "seed": seed, "trials": trials, "trace": trace,
+    return {"method": method, "seed": seed, "trials": trials, "trace": trace, "stopped_by": stopped_by,
             "final": dict(zip(names, map(float, final))),
             "real_trials": sum(t["fidelity"] == "real" for t in trials),
             "sim_trials": sum(t["fidelity"] == "sim" for t in trials),
@@ -350,7 +356,8 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
     result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],
               "real_grid_argmin": real_grid["argmin"], "evaluation": {k: v["summary"] | {"params": v["params"]}
                                                                        for k, v in evaluation.items() if k in sets},
-              "runs": {f"{m}/{s}": {k: r[k] for k in ("real_trials", "sim_trials", "real_falls", "sim_falls", "final")}
+              "runs": {f"{m}/{s}": {k: r.get(k) for k in ("real_trials", "sim_trials", "real_falls", "sim_falls",
+                                                          "stopped_by", "final")}
                        for (m, s), r in sorted(runs.items())}}
     result["targets"] = targets(result, runs, len(scenario.names))
     _write_json(out / "experiment.json", result)

@@ -22,6 +22,7 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     runs = first["runs"]
     assert runs["mfes/0"]["real_trials"] <= 1 and runs["mfes/0"]["real_trials"] + runs["mfes/0"]["sim_trials"] == 3
     assert runs["es_real/0"]["real_trials"] == 1 and runs["random/0"]["real_trials"] == 1
+    assert runs["mfes/0"]["stopped_by"] == "max_iterations" and runs["es_real/0"]["stopped_by"] == "budget"
     ev1 = json.loads((tmp_path / "evaluation.json").read_text())
     assert all(len(v["walks"]) == 2 for v in ev1.values())
 
