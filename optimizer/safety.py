@@ -29,8 +29,10 @@ sent only 4–8 real trials and recommended gains 14–59 % worse than the real 
 What the set cannot see: on the emulated robot the gains next to the real optimum that walk best (K_P
 0.6–0.8, K_D 0.05–0.1: walks of 20–25 when they stand) fall in 5–25 % of walks, abruptly (a growing
 pitch oscillation after a push, from an ordinary walk). A walk that stood there looks safe to a cost
-model; only a fall tells, and the fall classifier learns from a handful of them. Most of MF-ES's
-remaining falls are there.
+model; only a fall tells, and the fall classifier learns from a handful of them. With the uniform
+starts alone 7 of MF-ES's 13 falls in 250 real trials (10 seeds) were there; with `sample_near` 1 of 5,
+and 4 at the cliff where the simulator's plateau begins (K_P ≈ 1, K_D ≈ 0.1), one step past a walk that
+stood.
 """
 from __future__ import annotations
 
