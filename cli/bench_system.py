@@ -17,11 +17,11 @@ from pathlib import Path
 from simreal.broker.ledger import read_ledger
 from simreal.cli.utilization import robot_idle_fraction, sim_idle_fraction_while_robot_busy
 
-# The study with shorter walks (3 s on the spot + 3 s forward) and a fixed number of iterations, so that
-# every configuration does the same work: MF-ES turns to the robot only once the sim is known (as in the
-# paper, where real trials came after the first dozens of simulations).
+# The study with shorter walks (3 s on the spot + 3 s forward) and a fixed split of 100 iterations, 85
+# simulations and 15 real trials, so that every configuration does the same work (the asynchronous
+# schedule hands the robot the iterations the sim budget leaves, see optimizer/daemon.py).
 SHORT = ["task.sequence.forward_s=3", "termination.min_iterations=100", "termination.max_iterations=100",
-         "budget.max_real_trials=15"]
+         "budget.max_real_trials=15", "budget.max_sim_trials=85"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -26,9 +26,11 @@ plateau, where the robot fell (1 fall per seed); β = 3 without a step left the 
 sent only 4–8 real trials and recommended gains 14–59 % worse than the real optimum. With the step r =
 0.1, β = 3 instead of 2 (4 seeds, 150 iterations) changed nothing: 5 falls in 100 real trials either way.
 
-What the set cannot see: on the emulated robot the gains next to the real optimum that walk best (K_P
-0.6–0.8, K_D 0.05–0.1: walks of 20–25 when they stand) fall in 5–25 % of walks, abruptly (a growing
-pitch oscillation after a push, from an ordinary walk). A walk that stood there looks safe to a cost
+What the set cannot see: on the emulated robot some gains next to the real optimum fall in a fraction
+of walks, abruptly (a pitch oscillation that grows within a second out of an ordinary walk), while the
+walks that stand there cost no more than elsewhere. Falls in 30 walks (`evaluate_direct`, the same
+seeds): expert (0.1, 0.05) 0, optimum (0.5, 0.1) 0, (0.6, 0.08) 0, (0.63, 0.15) 0, (0.67, 0.07) 3
+(the walks that stood: 28.6), (0.75, 0.05) 9 (29.3), (0.85, 0.1) 1, (1.0, 0.1) 5, (1.0, 0.15) 1. A walk that stood there looks safe to a cost
 model; only a fall tells, and the fall classifier learns from a handful of them. With the uniform
 starts alone 7 of MF-ES's 13 falls in 250 real trials (10 seeds) were there; with `sample_near` 1 of 5,
 and 4 at the cliff where the simulator's plateau begins (K_P ≈ 1, K_D ≈ 0.1), one step past a walk that
