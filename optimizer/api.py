@@ -362,7 +362,8 @@ class MultiFidelityEntropySearch:
         inside = self._real_feasibility(None) if self.safety is not None else None
         best = None
         if inside is not None:
-            parts = [p for p in (data, self.safety.seeds, self._safe_candidates(self._rng(2))) if p is not None and len(p)]
+            near = self._safe_candidates(self._rng(2))
+            parts = [p for p in (data, self.safety.seeds, near) if p is not None and len(p)]
             starts = np.vstack(parts) if parts else None
             best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})

@@ -30,8 +30,9 @@ What the set cannot see: on the emulated robot some gains next to the real optim
 of walks, abruptly (a pitch oscillation that grows within a second out of an ordinary walk), while the
 walks that stand there cost no more than elsewhere. Falls in 30 walks (`evaluate_direct`, the same
 seeds): expert (0.1, 0.05) 0, optimum (0.5, 0.1) 0, (0.6, 0.08) 0, (0.63, 0.15) 0, (0.67, 0.07) 3
-(the walks that stood: 28.6), (0.75, 0.05) 9 (29.3), (0.85, 0.1) 1, (1.0, 0.1) 5, (1.0, 0.15) 1. A walk that stood there looks safe to a cost
-model; only a fall tells, and the fall classifier learns from a handful of them. With the uniform
+(the walks that stood: 28.6), (0.75, 0.05) 9 (29.3), (0.85, 0.1) 1, (1.0, 0.1) 5, (1.0, 0.15) 1. A
+walk that stood there looks safe to a cost model; only a fall tells, and the fall classifier learns
+from a handful of them. With the uniform
 starts alone 7 of MF-ES's 13 falls in 250 real trials (10 seeds) were there; with `sample_near` 1 of 5,
 and 4 at the cliff where the simulator's plateau begins (K_P ≈ 1, K_D ≈ 0.1), one step past a walk that
 stood.
