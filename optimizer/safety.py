@@ -72,7 +72,7 @@ class SafeRealRegion:
     def anchors(self, stood: np.ndarray | None) -> np.ndarray:
         """A: S₀ and the real trials that stood (unit cube), the centres the step r is measured from."""
         parts = [np.atleast_2d(a) for a in (self.seeds, stood) if a is not None and np.size(a)]
-        return np.vstack(parts) if parts else np.empty((0, self.seeds.shape[1] if self.seeds.ndim == 2 else 0))
+        return np.vstack(parts) if parts else np.empty((0, self.seeds.shape[-1]))
 
     def sample_near(self, rng: np.random.Generator, stood: np.ndarray | None, n: int = 128) -> np.ndarray:
         """n candidates drawn uniformly from the balls of radius r around the anchors (clipped to the cube).
@@ -81,9 +81,9 @@ class SafeRealRegion:
         3 % of the unit square but 0.05 % of the 4-cube — so without these the only real candidates the
         optimizer saw in 4D were S₀ itself."""
         a = self.anchors(stood)
-        if self.step is None or not len(a) or n < 1:
-            return np.empty((0, a.shape[1] if a.ndim == 2 else 0))
         d = a.shape[1]
+        if self.step is None or not len(a) or n < 1:
+            return np.empty((0, d))
         centres = a[rng.integers(len(a), size=n)]
         direction = rng.normal(size=(n, d))
         direction /= np.maximum(np.linalg.norm(direction, axis=1, keepdims=True), 1e-12)

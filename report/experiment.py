@@ -182,13 +182,20 @@ def prior_from_grids(sim: dict, real: dict, sim_repeats: int) -> dict[str, float
 
 
 # ---------------------------------------------------------------------- one method, one seed
+def load_scenario_study(scenario: str, overrides: tuple[str, ...] = ()):
+    """The shipped study of the scenario with `--set` style "KEY=VALUE" overrides (StudyError if bad)."""
+    from simreal.studies import load_study, parse_override
+
+    return load_study(scenario, dict(parse_override(o) for o in overrides) or None)
+
+
 def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, Any]:
     """The optimizer's settings: the shipped study's, else a prior from the grids (see the module doc)."""
     from simreal.optimizer.daemon import safety_options
-    from simreal.studies import StudyError, load_study, parse_override
+    from simreal.studies import StudyError
 
     try:
-        study = load_study(cfg.scenario, dict(parse_override(o) for o in cfg.overrides) or None)
+        study = load_scenario_study(cfg.scenario, cfg.overrides)
     except StudyError:
         if cfg.overrides:
             raise

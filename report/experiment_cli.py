@@ -52,10 +52,11 @@ def run(args: argparse.Namespace) -> int:
     if args.walks < 2:
         print("error: --walks must be ≥ 2 (a confidence interval needs two walks)", file=sys.stderr)
         return 2
-    from simreal.studies import StudyError, load_study, parse_override
+    from simreal.report.experiment import load_scenario_study
+    from simreal.studies import StudyError
 
     try:
-        load_study(args.scenario, dict(parse_override(o) for o in args.set) or None)
+        load_scenario_study(args.scenario, tuple(args.set))
     except (StudyError, ValueError) as exc:
         print(f"error: --set: {exc}", file=sys.stderr)
         return 2
