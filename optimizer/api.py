@@ -96,6 +96,7 @@ class MultiFidelityEntropySearch:
         termination_velocity: float = 0.9,
         min_iterations: int = 20,
         max_iterations: int = 300,
+        min_real_trials: int = 0,
         fall_prior_probability: float = 0.1,
         safe_cost_limit: float | None = None,
         safe_confidence: float = 3.0,
@@ -130,7 +131,7 @@ class MultiFidelityEntropySearch:
         self.n_representers, self.n_innovations, self.n_starts = n_representers, n_innovations, n_starts
         self.hyperparameters, self.refit_every = hyperparameters, max(1, int(refit_every))
         self.termination = EntropyTermination(termination_threshold, termination_velocity,
-                                              min_iterations, max_iterations)
+                                              min_iterations, max_iterations, int(min_real_trials))
         fall_kernel = MultiFidelityKernel.build(self.dim, lengthscale_fraction, alpha, 1.5, 0.75, 0, 0, 0, 0)
         self._fall = FallModel(fall_kernel, fall_prior_probability)
         self._fall_dirty = False
@@ -378,5 +379,7 @@ class MultiFidelityEntropySearch:
         return self._from_unit(u), float(m[0]), float(np.sqrt(v[0]))
 
     def should_stop(self) -> bool:
-        """The paper's entropy criterion on the filtered E[ΔH] of the chosen points."""
-        return self.termination.should_stop(len(self.told))
+        """The paper's entropy criterion on the filtered E[ΔH] of the chosen points (not before
+        `min_real_trials` real trials are told; termination.py says why)."""
+        real = sum(t.fidelity == "real" for t in self.told)
+        return self.termination.should_stop(len(self.told), real)

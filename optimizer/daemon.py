@@ -57,7 +57,7 @@ def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
         sigma_error=m.sigma_error, mean_sim=m.mean_sim, mean_error=m.mean_error, noise_sim=m.noise_sim,
         noise_error=m.noise_error, n_representers=m.representers, hyperparameters=m.hyperparameters,
         termination_threshold=t.threshold, termination_velocity=t.velocity, min_iterations=t.min_iterations,
-        max_iterations=t.max_iterations, **safety_options(study))
+        max_iterations=t.max_iterations, min_real_trials=t.min_real_trials, **safety_options(study))
 
 
 def safety_options(study: Study) -> dict[str, Any]:
@@ -124,7 +124,8 @@ class OptimizerDaemon:
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
         t = self.study.termination
-        self.stopping = EntropyTermination(t.threshold, t.velocity, t.min_iterations, t.max_iterations)
+        self.stopping = EntropyTermination(t.threshold, t.velocity, t.min_iterations, t.max_iterations,
+                                           t.min_real_trials)
 
     # ------------------------------------------------------------------ rebuild from the ledger
     def rebuild(self) -> None:
@@ -214,7 +215,9 @@ class OptimizerDaemon:
         told = len(self.opt.told)
         if told >= self.study.termination.max_iterations:
             return "max_iterations"
-        if self.stopping.should_stop(told):
+        real = (sum(t.fidelity == "real" for t in self.opt.told)
+                if self.study.fidelities["real"].enabled else None)
+        if self.stopping.should_stop(told, real):
             return "entropy"
         if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:
             return "budget"

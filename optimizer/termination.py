@@ -5,6 +5,14 @@ The filtered relative entropy at iteration t with velocity factor 0 < v < 1,
 (E[ΔH(x_0)] := E[ΔH(x_1)]) stops the search once F_t < threshold, but only after `min_iterations`
 (a poor prior mean can make ΔH small right at the start); `max_iterations` is the backstop when the
 threshold is never reached.
+
+`min_real_trials` does for the robot what `min_iterations` does for the start: the criterion may stop a
+study only once that many real trials are told. Once the simulations are spent the asks are over the real
+safe set alone, and while that set is still small (a few step balls around the first walks) every point in
+it tells little about the minimum, so ΔH is small because the robot may not yet go where the answer is,
+not because the answer is known. Measured on arm_ankle4d (experiment harness, 200 iterations, threshold
+0.002): without the floor seed 0 stopped after 3 real trials, recommending gains 13.8 % better than the
+expert's, where seed 1, not stopped, reached 30.8 % after 35.
 """
 from __future__ import annotations
 
@@ -17,6 +25,7 @@ class EntropyTermination:
     velocity: float = 0.9
     min_iterations: int = 20
     max_iterations: int = 300
+    min_real_trials: int = 0
     values: list[float] = field(default_factory=list)  # E[ΔH(x_t)] of the chosen points
     filtered: list[float] = field(default_factory=list)
 
@@ -25,6 +34,8 @@ class EntropyTermination:
             raise ValueError("termination velocity v must be in (0, 1)")
         if self.min_iterations < 0 or self.max_iterations < self.min_iterations:
             raise ValueError("need 0 <= min_iterations <= max_iterations")
+        if self.min_real_trials < 0:
+            raise ValueError("min_real_trials must be >= 0")
 
     def update(self, delta_h: float) -> float:
         """Record E[ΔH(x_t)] of the chosen point; returns F_t."""
@@ -34,9 +45,12 @@ class EntropyTermination:
         self.filtered.append(f)
         return f
 
-    def should_stop(self, iterations: int) -> bool:
+    def should_stop(self, iterations: int, real_trials: int | None = None) -> bool:
+        """iterations: told trials; real_trials: told real trials (None: a study without a robot)."""
         if iterations >= self.max_iterations:
             return True
         if iterations < self.min_iterations or not self.filtered:
+            return False
+        if real_trials is not None and real_trials < self.min_real_trials:
             return False
         return self.filtered[-1] < self.threshold

@@ -206,6 +206,7 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
     model = {k: getattr(m, k) for k in ("lengthscale_fraction", "alpha", "sigma_sim", "sigma_error", "mean_sim",
                                         "mean_error", "noise_sim", "noise_error")}
     return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
+            "min_real_trials": study.termination.min_real_trials,
             "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
             "max_sim_trials": study.budget.max_sim_trials,
             "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},
@@ -220,7 +221,8 @@ def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: 
     safety = settings.get("safety", {}) if "sim" in costs else {}
     return MultiFidelityEntropySearch(bounds, costs, seed, min_iterations=cfg.min_iterations,
                                       max_iterations=cfg.max_iterations, termination_threshold=settings["threshold"],
-                                      **settings["model"], **safety)
+                                      min_real_trials=settings.get("min_real_trials", 0), **settings["model"],
+                                      **safety)
 
 
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:

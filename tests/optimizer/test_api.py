@@ -183,6 +183,22 @@ def test_history_termination_and_should_stop():
     assert opt.should_stop()  # the backstop
 
 
+def test_should_stop_waits_for_min_real_trials():
+    # a threshold every ΔH is below: without the floor the criterion would stop at the first check
+    opt = _opt(min_iterations=0, max_iterations=50, termination_threshold=1e9, min_real_trials=2)
+    for x, f, y in _tells(4):
+        if f == "sim":
+            opt.tell(x, f, y)
+    s = opt.ask(fidelity="sim")
+    opt.tell(s.x, "sim", float(BRANIN(s.x, "sim")))
+    assert not opt.should_stop()
+    for k in range(2):
+        s = opt.ask(fidelity="real")
+        assert not opt.should_stop()  # 0, then 1 real trial told
+        opt.tell(s.x, "real", float(BRANIN(s.x, "real")))
+    assert opt.should_stop()
+
+
 def test_hyperparameters_fit_refits_every_few_tells_and_keeps_asking():
     opt = _opt(hyperparameters="fit", refit_every=5, sigma_sim=5.0, sigma_error=5.0)
     for x, f, y in _tells(9):

@@ -31,3 +31,14 @@ def test_max_iterations_is_a_backstop_and_bad_settings_are_refused():
         EntropyTermination(velocity=1.0)
     with pytest.raises(ValueError):
         EntropyTermination(min_iterations=10, max_iterations=5)
+
+
+def test_min_real_trials_holds_the_entropy_stop_until_the_robot_has_walked_enough():
+    t = EntropyTermination(threshold=0.05, velocity=0.9, min_iterations=0, max_iterations=10, min_real_trials=3)
+    t.update(0.001)
+    assert not t.should_stop(5, real_trials=2)  # below threshold, but only 2 real trials told
+    assert t.should_stop(5, real_trials=3)
+    assert t.should_stop(5)  # a study without a robot: no floor
+    assert t.should_stop(10, real_trials=0)  # the backstop is not held
+    with pytest.raises(ValueError):
+        EntropyTermination(min_real_trials=-1)

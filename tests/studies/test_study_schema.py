@@ -53,6 +53,9 @@ def test_a_study_file_by_path(tmp_path):
         ("[safety]\nmax_real_cost = 50\nsafe_start = { x1 = 1.5 }\n", "safety.safe_start.x1"),
         ("[safety]\nmax_real_cost = 50\nstep = 0\n", "safety.step"),
         ("[safety]\nmax_real_cost = 50\nconfidence = -1\n", "safety.confidence"),
+        ("[termination]\nmin_real_trials = -2\n", "termination.min_real_trials"),
+        ("[termination]\nmin_real_trials = 1.5\n", "termination.min_real_trials"),
+        ("[termination]\nmin_real_trials = 10\n[budget]\nmax_real_trials = 5\n", "termination.min_real_trials"),
     ],
 )
 def test_bad_keys_and_values_are_named(extra, key):

@@ -5,6 +5,8 @@
   function worker) walked.
 - Killed mid-study and started again: it continues from the ledger; no trial is run twice; the counts add up.
 - The robot gate: where the simulations fall, no real trial is ever sent.
+- The sim budget leaves the robot its iterations; the entropy criterion does not stop the study before
+  `termination.min_real_trials` real trials.
 """
 from __future__ import annotations
 
@@ -146,3 +148,20 @@ def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(sy
     assert system.result()["stopped_by"] == "max_iterations"
     last_sim = max(t.created for t in done["sim"])
     assert sum(t.created > last_sim for t in done["real"]) >= 8 - 3  # most real trials after the sims ran out
+
+
+def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
+    # A threshold every filtered ΔH is below: without the floor the study stops once min_iterations (4)
+    # trials are told, before the robot has walked three times.
+    study = tmp_path / "floor.toml"
+    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
+                     .replace('name = "forrester"', 'name = "floor"')
+                     .replace("threshold = 0.002", "threshold = 1e6")
+                     .replace("min_iterations = 20", "min_iterations = 4\nmin_real_trials = 3")
+                     .replace("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 6"))
+    system.start(sim_delay=0.2, real_delay=0.3)
+    _wait(system.optimize(study), 240, system.tmp / "daemon.log")
+    done = [t for t in system.trials() if t.state == "done"]
+    real = [t for t in done if t.fidelity == "real"]
+    assert system.result()["stopped_by"] == "entropy"
+    assert 3 <= len(real) and len(done) < 40, (len(real), len(done))
