@@ -10,8 +10,9 @@ model's P(fall) ≤ p), evaluate, tell — the paper's loop; the broker's asynch
 in keeping several sims in flight.
 
 Ground truth: dense grids (G points per dimension, R walks per point) of J_sim and J_real, cached in
-OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin; the sim-optimal gains are the sim
-grid's argmin. J_real between grid points is the linear interpolation of the real grid (used to follow a
+OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin — or, with `refine_evals`, the better
+(by its final walks) of that and a direct search on the robot from the best set walked
+(report/ground_truth.py); the sim-optimal gains are the sim grid's argmin. J_real between grid points is the linear interpolation of the real grid (used to follow a
 method's recommendation over its trials: "real trials to reach the same cost"). Every final parameter
 set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
 
@@ -53,6 +54,8 @@ class ExperimentConfig:
     jobs: int = 2
     methods: tuple[str, ...] = ("mfes", "es_real", "random")
     overrides: tuple[str, ...] = ()  # study keys set for this experiment, "KEY=VALUE" as `simreal run --set`
+    refine_evals: int = 0  # Nelder–Mead evaluations refining the real optimum on the robot (0: the grid's)
+    refine_walks: int = 8  # walks per refinement evaluation (common seeds)
 
     def real_budget(self, dim: int) -> int:
         return self.max_real if self.max_real is not None else (25 if dim <= 2 else 35)
@@ -316,6 +319,25 @@ def _summary(rows: list[dict]) -> dict[str, float]:
             "stability_mean": float(s.mean()), "falls": int(sum(r["fell"] for r in rows))}
 
 
+def _final_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation: dict, log) -> None:
+    """Walk every set `eval_walks` times on the seeds EVAL_SEED0 + k (in place in `evaluation`).
+
+    A set whose gains did not change keeps the walks it has (the first n of them when fewer are asked
+    for) and walks only the seeds it lacks."""
+    kept: dict[str, list[dict]] = {}
+    for k in sets:
+        if k in evaluation and evaluation[k]["params"] == sets[k]:
+            kept[k] = evaluation[k]["walks"][:cfg.eval_walks]
+    todo = [(k, len(kept.get(k, []))) for k in sets if len(kept.get(k, [])) < cfg.eval_walks]
+    log(f"final walks: {len(todo)} sets to {cfg.eval_walks} walks ({sum(cfg.eval_walks - h for _, h in todo)} walks)")
+    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0 + have, cfg.eval_walks - have)
+                                  for k, have in todo], cfg.jobs)
+    for (k, _), rows in zip(todo, done):
+        kept[k] = kept.get(k, []) + rows
+    for k, rows in kept.items():
+        evaluation[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
+
+
 def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
     """Grids, method runs (cached per method and seed in OUT/runs/), final walks, targets → OUT/experiment.json."""
     from simreal.report.experiment_targets import targets
@@ -347,24 +369,21 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
         sets[f"{method}/{seed}"] = r["final"]
     path = out / "evaluation.json"
     evaluation = json.loads(path.read_text()) if path.is_file() else {}
-    # Walk seeds are EVAL_SEED0 + k for every set: a set whose gains did not change keeps the walks it has
-    # (the first n of them when fewer are asked for) and walks only the seeds it lacks.
-    kept: dict[str, list[dict]] = {}
-    for k in sets:
-        if k in evaluation and evaluation[k]["params"] == sets[k]:
-            kept[k] = evaluation[k]["walks"][:cfg.eval_walks]
-    todo = [(k, len(kept.get(k, []))) for k in sets if len(kept.get(k, [])) < cfg.eval_walks]
-    log(f"final walks: {len(todo)} sets to {cfg.eval_walks} walks ({sum(cfg.eval_walks - h for _, h in todo)} walks)")
-    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0 + have, cfg.eval_walks - have)
-                                  for k, have in todo], cfg.jobs)
-    for (k, _), rows in zip(todo, done):
-        kept[k] = kept.get(k, []) + rows
-    for k, rows in kept.items():
-        evaluation[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
+    _final_walks(cfg, sets, evaluation, log)
+    refined = None
+    if cfg.refine_evals > 0:
+        from simreal.report.ground_truth import refine_optimum
+
+        start_key = min(sets, key=lambda k: evaluation[k]["summary"]["mean"])
+        log(f"refining the real optimum from {start_key} ({cfg.refine_evals} evaluations × {cfg.refine_walks} walks)")
+        refined = refine_optimum(cfg.scenario, sets[start_key], cfg.refine_walks, cfg.refine_evals, cfg.jobs,
+                                 out / "refine.json", log) | {"start_set": start_key}
+        sets["refined_optimum"] = refined["params"]
+        _final_walks(cfg, sets, evaluation, log)
     _write_json(path, evaluation)
     result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],
-              "real_grid_argmin": real_grid["argmin"], "evaluation": {k: v["summary"] | {"params": v["params"]}
-                                                                       for k, v in evaluation.items() if k in sets},
+              "real_grid_argmin": real_grid["argmin"], "refined_optimum": refined,
+              "evaluation": {k: v["summary"] | {"params": v["params"]} for k, v in evaluation.items() if k in sets},
               "runs": {f"{m}/{s}": {k: r.get(k) for k in ("real_trials", "sim_trials", "real_falls", "sim_falls",
                                                           "stopped_by", "final")}
                        for (m, s), r in sorted(runs.items())}}

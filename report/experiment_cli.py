@@ -31,6 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--walks", type=int, default=10, help="final walks per parameter set (10)")
     parser.add_argument("--jobs", type=int, default=2, help="processes (2)")
     parser.add_argument("--methods", default="mfes,es_real,random", help="comma-separated subset")
+    parser.add_argument("--refine", type=int, default=0, metavar="N",
+                        help="refine the real optimum by N Nelder–Mead evaluations on the fake robot, from the "
+                             "best set walked (0: the grid's arg-min is the ground truth)")
+    parser.add_argument("--refine-walks", type=int, default=8, help="walks per refinement evaluation (8)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a key of the scenario's study for MF-ES, e.g. --set safety.confidence=3 "
                              "(repeatable; use a fresh --out: cached runs are not redone)")
@@ -45,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: unknown method {unknown[0]!r}: use mfes, es_real, random", file=sys.stderr)
         return 2
     for name in ("seeds", "grid_repeats", "sim_repeats", "max_iterations", "es_real_trials", "random_trials", "walks",
-                 "jobs"):
+                 "jobs", "refine_walks"):
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be ≥ 1", file=sys.stderr)
             return 2
@@ -70,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
                            min_iterations=min(args.min_iterations, args.max_iterations),
                            threshold=args.threshold, max_real=args.max_real, es_real_trials=args.es_real_trials,
                            random_trials=args.random_trials, eval_walks=args.walks,
-                           jobs=args.jobs, methods=methods, overrides=tuple(args.set))
+                           jobs=args.jobs, methods=methods, overrides=tuple(args.set),
+                           refine_evals=max(0, args.refine), refine_walks=args.refine_walks)
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
     result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(json.dumps(result["targets"], indent=1))

@@ -12,12 +12,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from simreal.report.experiment_targets import ground_truth_key  # noqa: E402
 from simreal.report.figure_io import save_figure  # noqa: E402
 
 COLORS = {"mfes": "tab:red", "es_real": "tab:orange", "random": "tab:green", "expert": "tab:blue",
-          "zero": "0.4", "sim_optimal": "tab:cyan", "real_optimum": "k"}
+          "zero": "0.4", "sim_optimal": "tab:cyan", "real_optimum": "k", "refined_optimum": "0.25"}
 LABELS = {"mfes": "MF-ES", "es_real": "ES, real only", "random": "random search (25 real)", "expert": "expert",
-          "zero": "zero gains", "sim_optimal": "sim optimum, transferred", "real_optimum": "real optimum (grid)"}
+          "zero": "zero gains", "sim_optimal": "sim optimum, transferred", "real_optimum": "real optimum (grid)",
+          "refined_optimum": "real optimum (refined)"}
 
 
 def _costs(result: dict, out: Path) -> Path:
@@ -26,7 +28,8 @@ def _costs(result: dict, out: Path) -> Path:
     for key, s in ev.items():
         groups.setdefault(key.split("/")[0], []).append(s)
     labels = dict(LABELS, random=f"random search ({result['config']['random_trials']} real)")
-    order = [k for k in ("zero", "expert", "sim_optimal", "random", "es_real", "mfes", "real_optimum") if k in groups]
+    order = [k for k in ("zero", "expert", "sim_optimal", "random", "es_real", "mfes", "real_optimum", "refined_optimum")
+             if k in groups]
     fig, ax = plt.subplots(figsize=(9, 4.2))
     for i, k in enumerate(order):
         rows = groups[k]
@@ -35,7 +38,7 @@ def _costs(result: dict, out: Path) -> Path:
             ax.errorbar([x], [r["mean"]], yerr=[r["ci95"]], fmt="o", color=COLORS[k], capsize=3)
             if r["falls"]:
                 ax.annotate(f"{r['falls']} fell", (x, r["mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
-    ax.axhline(ev["real_optimum"]["mean"] * 1.05, color="k", ls=":", lw=1, label="real optimum + 5%")
+    ax.axhline(ev[ground_truth_key(ev)]["mean"] * 1.05, color="k", ls=":", lw=1, label="real optimum + 5%")
     ax.set_xticks(range(len(order)), [labels[k] for k in order], rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("J on the fake robot (mean ± 95% CI)")
     ax.set_title(f"{result['config']['scenario']}: final gains on the real robot "
@@ -84,6 +87,10 @@ def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
             p = result[key]["params"]
             ax.plot([p[names[0]]], [p[names[1]]], marker, color="gold", mec="k", ms=12,
                     label=LABELS["sim_optimal" if key.startswith("sim") else "real_optimum"])
+        refined = result.get("refined_optimum")
+        if refined:
+            p = refined["params"]
+            ax.plot([p[names[0]]], [p[names[1]]], "P", color="gold", mec="k", ms=11, label=LABELS["refined_optimum"])
         p = result["evaluation"]["expert"]["params"]
         ax.plot([p[names[0]]], [p[names[1]]], "D", color=COLORS["expert"], mec="w", ms=8, label="expert")
         for (method, seed), r in sorted(runs.items()):

@@ -1,6 +1,8 @@
 """The issue's targets measured on an experiment's results (each a row: what, the figure, met or not).
 
-With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot:
+With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot, and "the optimum"
+the ground truth: the real grid's arg-min, or the refined optimum (report/ground_truth.py) when the
+experiment refined it and its final walks are better:
 - MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
@@ -26,6 +28,12 @@ def _better(ev: dict, a: str, b: str) -> bool:
     return ev[b]["mean"] - ev[a]["mean"] > ev[a]["ci95"] + ev[b]["ci95"]
 
 
+def ground_truth_key(ev: dict) -> str:
+    """"refined_optimum" when the experiment refined the optimum and it walked better, else "real_optimum"."""
+    refined = ev.get("refined_optimum")
+    return "refined_optimum" if refined and refined["mean"] < ev["real_optimum"]["mean"] else "real_optimum"
+
+
 def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
     """The number of real trials after which a run's recommendation is valued ≤ level (None: never)."""
     for row in trace:
@@ -36,7 +44,8 @@ def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
 
 def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int) -> dict[str, Any]:
     ev = result["evaluation"]
-    opt, expert, zero, simopt = ev["real_optimum"], ev["expert"], ev["zero"], ev["sim_optimal"]
+    truth = ground_truth_key(ev)
+    opt, expert, zero, simopt = ev[truth], ev["expert"], ev["zero"], ev["sim_optimal"]
     budget = 25 if dim <= 2 else 35
     per_seed = []
     for (method, seed), run in sorted(runs.items()):
@@ -72,6 +81,7 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
         per_seed.append(row)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
+        "ground_truth": truth, "ground_truth_cost": opt["mean"], "ground_truth_params": opt.get("params"),
         "real_trial_budget": budget,
         "range_zero_to_optimum_pct": 100.0 * (1.0 - opt["mean"] / zero["mean"]),
         "most_possible_over_expert_pct": 100.0 * (1.0 - opt["mean"] / expert["mean"]),

@@ -80,3 +80,21 @@ def test_targets_verdicts_follow_the_walks() -> None:
     assert out["seeds_within_5pct_of_optimum"] == "2/3" and out["seeds_at_most_half_of_es"] == "2/3"
     assert out["seeds_spent_at_most_half_of_es"] == "1/3"
     assert es_trials_to_reach(trace_es, 10.0) is None
+
+
+def test_a_refined_optimum_is_the_ground_truth_only_when_its_walks_are_better() -> None:
+    base = {"real_optimum": _set(24.0, 1.0), "expert": _set(29.0, 1.0), "zero": _set(32.0, 1.0),
+            "sim_optimal": _set(31.0, 1.0), "mfes/0": _set(24.8, 1.0)}
+    runs = {("mfes", 0): {"real_trials": 25, "sim_trials": 125, "real_falls": 0, "sim_falls": 0, "trace": []}}
+    # grid optimum 24.0: MF-ES's 24.8 is within 5 % (25.2)
+    out = targets({"evaluation": base}, runs, dim=2)
+    assert out["ground_truth"] == "real_optimum" and out["mfes"][0]["within_5pct_of_optimum"]
+    # a refined optimum that walked 23.0 becomes the ground truth: 24.8 > 24.15 is no longer within 5 %
+    better = dict(base, refined_optimum=_set(23.0, 1.0))
+    out = targets({"evaluation": better}, runs, dim=2)
+    assert out["ground_truth"] == "refined_optimum" and out["ground_truth_cost"] == 23.0
+    assert not out["mfes"][0]["within_5pct_of_optimum"]
+    assert out["most_possible_over_expert_pct"] == pytest.approx(100 * (1 - 23.0 / 29.0))
+    # one that walked worse than the grid's does not replace it
+    worse = dict(base, refined_optimum=_set(24.5, 1.0))
+    assert targets({"evaluation": worse}, runs, dim=2)["ground_truth"] == "real_optimum"

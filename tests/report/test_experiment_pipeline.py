@@ -1,5 +1,6 @@
 """The experiment end to end at toy size: real PyBullet walks on both fidelities, the study overrides
-reaching MF-ES, and final walks extended instead of redone when more are asked for."""
+reaching MF-ES, final walks extended instead of redone when more are asked for, and the real optimum
+refined on the fake robot."""
 from __future__ import annotations
 
 import json
@@ -26,10 +27,22 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     ev1 = json.loads((tmp_path / "evaluation.json").read_text())
     assert all(len(v["walks"]) == 2 for v in ev1.values())
 
-    more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides)
-    run_experiment(more, tmp_path, log=lambda _: None)
+    more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides, refine_evals=3, refine_walks=2)
+    second = run_experiment(more, tmp_path, log=lambda _: None)
     ev2 = json.loads((tmp_path / "evaluation.json").read_text())
-    assert set(ev2) == set(ev1)
+    assert set(ev2) == set(ev1) | {"refined_optimum"}
+    # the refinement: Nelder–Mead's first simplex (3 points in 2D) from the best set walked, on its own seeds
+    refined = second["refined_optimum"]
+    start = min(ev1, key=lambda k: ev2[k]["summary"]["mean"])
+    assert refined["start_set"] == start and refined["start"] == ev1[start]["params"]
+    log = json.loads((tmp_path / "refine.json").read_text())["evaluations"]
+    assert len(log) == 3 and log[0]["params"] == refined["start"]
+    assert refined["cost"] == min(e["cost"] for e in log)  # the best point it walked, not the last
+    assert ev2["refined_optimum"]["params"] == refined["params"] and len(ev2["refined_optimum"]["walks"]) == 3
+    truth = second["targets"]["ground_truth"]
+    assert truth == ("refined_optimum" if ev2["refined_optimum"]["summary"]["mean"]
+                     < ev2["real_optimum"]["summary"]["mean"] else "real_optimum")
+    ev2.pop("refined_optimum")
     for key, v in ev2.items():
         assert v["walks"][:2] == ev1[key]["walks"]  # kept, not walked again
         assert len(v["walks"]) == 3 and v["walks"][2]["cost"] > 0
