@@ -14,6 +14,7 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       hyperparameters = "fixed" | "fit"
     [termination]     velocity v (0.9), threshold, min_iterations, max_iterations, min_real_trials (0):
                       the entropy criterion stops a study with a robot only after that many real trials
+                      (capped at max_iterations and budget.max_real_trials)
     [budget]          max_sim_trials, max_real_trials, max_cost (Σ w_i over told trials)
     [safety]          max_fall_probability (0.2): no real trial where the sim fall model predicts more;
                       max_real_cost = J_safe (off): real trials only where μ_real + β σ_real ≤ J_safe or
@@ -24,6 +25,7 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -265,14 +267,13 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         raise StudyError(f"termination.velocity must be in (0, 1), not {termination.velocity}")
     if termination.min_iterations > termination.max_iterations:
         raise StudyError("termination.min_iterations must not exceed termination.max_iterations")
-    if termination.min_real_trials > termination.max_iterations:
-        raise StudyError("termination.min_real_trials must not exceed termination.max_iterations")
     budget = _parse_dataclass(Budget, _table(data, "budget"), "budget", {
         "max_sim_trials": {"nonneg": True, "integer": True}, "max_real_trials": {"nonneg": True, "integer": True},
         "max_cost": pos})
-    if budget.max_real_trials is not None and termination.min_real_trials > budget.max_real_trials:
-        raise StudyError(f"termination.min_real_trials ({termination.min_real_trials}) exceeds budget.max_real_trials "
-                         f"({budget.max_real_trials}): the entropy criterion could never stop the study")
+    # a floor out of the robot's reach (a short run: --set termination.max_iterations=8) is capped, not refused
+    reach = min(termination.max_iterations, budget.max_real_trials if budget.max_real_trials is not None else math.inf)
+    if termination.min_real_trials > reach:
+        termination = dataclasses.replace(termination, min_real_trials=int(reach))
     safety = _table(data, "safety")
     _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step"}, "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)

@@ -55,7 +55,6 @@ def test_a_study_file_by_path(tmp_path):
         ("[safety]\nmax_real_cost = 50\nconfidence = -1\n", "safety.confidence"),
         ("[termination]\nmin_real_trials = -2\n", "termination.min_real_trials"),
         ("[termination]\nmin_real_trials = 1.5\n", "termination.min_real_trials"),
-        ("[termination]\nmin_real_trials = 10\n[budget]\nmax_real_trials = 5\n", "termination.min_real_trials"),
     ],
 )
 def test_bad_keys_and_values_are_named(extra, key):
@@ -116,3 +115,11 @@ def test_the_real_safe_set_reaches_the_optimizer():
     assert opt.safety.max_cost == 40.0 and opt.safety.beta == 2.5 and opt.safety.step == 0.1
     assert opt.safety.seeds.tolist() == [[0.25]]
     assert make_optimizer(parse_study(BASE), seed=0).safety is None  # off unless the study asks
+
+
+def test_a_min_real_trials_floor_out_of_reach_is_capped_to_the_robots_budget():
+    study = parse_study(BASE + "[termination]\nmin_real_trials = 10\nmax_iterations = 30\n[budget]\nmax_real_trials = 5\n")
+    assert study.termination.min_real_trials == 5
+    short = load_study("ankle2d", overrides={"termination.max_iterations": 8, "termination.min_iterations": 4})
+    assert short.termination.min_real_trials == 8  # a short run: the floor is the whole run
+    assert load_study("ankle2d").termination.min_real_trials == 12
