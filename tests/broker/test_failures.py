@@ -36,16 +36,20 @@ def _exactly_one_result(records) -> None:
 
 def test_sigkill_one_worker_and_sigstop_another_while_they_hold_trials(cluster):
     cluster.start_broker("--lease", "1.5")
-    workers = {p.pid: p for p in (cluster.worker("--delay", "0.02") for _ in range(3))}
+    # The two workers that are killed and frozen take 3 s per trial, so that the trial the broker says
+    # they hold is still theirs when the signal lands (with 20 ms trials one could deliver it and sit
+    # between trials at that moment: no lease to expire); the third does the rest.
+    slow = [cluster.worker("--delay", "3.0") for _ in range(2)]
+    workers = {p.pid: p for p in (*slow, cluster.worker("--delay", "0.02"))}
     with cluster.client() as c:
         c.create_study("s", STUDY)
         wait_workers(c, 3)
         tids = [c.submit("s", "sim", {"x1": i / 200}) for i in range(200)]
         deadline = time.monotonic() + 20
-        while len(held := _holders(c, workers)) < 3:
-            assert time.monotonic() < deadline, "the workers never all held a trial"
+        while not all(p.pid in (held := _holders(c, workers)) for p in slow):
+            assert time.monotonic() < deadline, "the slow workers never both held a trial"
             time.sleep(0.005)
-        victim, frozen = list(held)[:2]
+        victim, frozen = (p.pid for p in slow)
         os.kill(victim, signal.SIGKILL)
         os.kill(frozen, signal.SIGSTOP)
         lost = {held[victim]: "gone", held[frozen]: "lease expired"}
