@@ -381,5 +381,8 @@ class MultiFidelityEntropySearch:
     def should_stop(self) -> bool:
         """The paper's entropy criterion on the filtered E[ΔH] of the chosen points (not before
         `min_real_trials` real trials are told; termination.py says why)."""
-        real = sum(t.fidelity == "real" for t in self.told)
-        return self.termination.should_stop(len(self.told), real)
+        return self.termination.should_stop(len(self.told), self.told_real())
+
+    def told_real(self) -> int:
+        """How many real trials have been told (the entropy criterion's `min_real_trials` counts these)."""
+        return sum(t.fidelity == "real" for t in self.told)

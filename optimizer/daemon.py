@@ -215,8 +215,7 @@ class OptimizerDaemon:
         told = len(self.opt.told)
         if told >= self.study.termination.max_iterations:
             return "max_iterations"
-        real = (sum(t.fidelity == "real" for t in self.opt.told)
-                if self.study.fidelities["real"].enabled else None)
+        real = self.opt.told_real() if self.study.fidelities["real"].enabled else None
         if self.stopping.should_stop(told, real):
             return "entropy"
         if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:

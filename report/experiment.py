@@ -12,8 +12,9 @@ in keeping several sims in flight.
 Ground truth: dense grids (G points per dimension, R walks per point) of J_sim and J_real, cached in
 OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin — or, with `refine_evals`, the better
 (by its final walks) of that and a direct search on the robot from the best set walked
-(report/ground_truth.py); the sim-optimal gains are the sim grid's argmin. J_real between grid points is the linear interpolation of the real grid (used to follow a
-method's recommendation over its trials: "real trials to reach the same cost"). Every final parameter
+(report/ground_truth.py); the sim-optimal gains are the sim grid's argmin. J_real between grid points is
+the linear interpolation of the real grid (used to follow a method's recommendation over its trials:
+"real trials to reach the same cost"). Every final parameter
 set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
 
 The model (lengthscale, α, prior means, signal and noise stds), the entropy threshold, the fall-probability

@@ -32,7 +32,7 @@ def refine_optimum(scenario_name: str, start: dict[str, float], walks_per_point:
     """Nelder–Mead from `start` on J̄_R; returns {"params", "cost" (J̄_R), "start", "evaluations"}."""
     from scipy.optimize import minimize
 
-    from simreal.report.experiment import _walks_job
+    from simreal.report.experiment import _walks_job, _write_json
     from simreal.workers.gait.scenarios import get_scenario
 
     scenario = get_scenario(scenario_name)
@@ -58,9 +58,7 @@ def refine_optimum(scenario_name: str, start: dict[str, float], walks_per_point:
             done[ident] = float(np.mean([w["cost"] for w in walked]))
             rows.append({"id": ident, "params": params, "cost": done[ident],
                          "falls": int(sum(w["fell"] for w in walked))})
-            tmp = cache.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"key": key, "evaluations": rows}, indent=1) + "\n")
-            tmp.replace(cache)
+            _write_json(cache, {"key": key, "evaluations": rows})
             log(f"  refine {len(done)}/{max_evals}: {_fmt(params)} → {done[ident]:.2f}")
         return done[ident]
 

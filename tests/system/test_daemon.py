@@ -65,6 +65,17 @@ def system(tmp_path):
     stop(s.procs)
 
 
+def _forrester_variant(tmp_path: Path, name: str, *edits: tuple[str, str]) -> Path:
+    """The shipped forrester study renamed to `name`, with (old, new) text edits; its path."""
+    text = (Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
+    for old, new in (('name = "forrester"', f'name = "{name}"'), *edits):
+        assert old in text, old
+        text = text.replace(old, new)
+    study = tmp_path / f"{name}.toml"
+    study.write_text(text)
+    return study
+
+
 def _wait(proc: subprocess.Popen, timeout: float, log: Path) -> None:
     try:
         assert proc.wait(timeout) == 0, log.read_text()[-3000:]
@@ -115,12 +126,9 @@ def test_killed_daemon_resumes_without_repeating_a_trial(system):
 
 
 def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, tmp_path):
-    study = tmp_path / "gate.toml"
-    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
-                     .replace('name = "forrester"', 'name = "gate"')
-                     .replace('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.85, 1.0] }')
-                     .replace("max_fall_probability = 1.0", "max_fall_probability = 0.3")
-                     .replace("max_iterations = 60", "max_iterations = 40"))
+    study = _forrester_variant(
+        tmp_path, "gate", ('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.85, 1.0] }'),
+        ("max_fall_probability = 1.0", "max_fall_probability = 0.3"), ("max_iterations = 60", "max_iterations = 40"))
     system.start(real_delay=0.3)
     _wait(system.optimize(study), 240, system.tmp / "daemon.log")
     trials = system.trials()
@@ -135,11 +143,8 @@ def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, t
 def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(system, tmp_path):
     # The asynchronous schedule fills every sim slot at once and the robot walks only when its ΔH/w wins;
     # with a sim budget the iterations left after it are the robot's (the main job's 125 sim + 25 real).
-    study = tmp_path / "share.toml"
-    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
-                     .replace('name = "forrester"', 'name = "share"')
-                     .replace("min_iterations = 20", "min_iterations = 14")
-                     .replace("max_iterations = 60", "max_iterations = 14\n\n[budget]\nmax_sim_trials = 6"))
+    study = _forrester_variant(tmp_path, "share", ("min_iterations = 20", "min_iterations = 14"),
+                               ("max_iterations = 60", "max_iterations = 14\n\n[budget]\nmax_sim_trials = 6"))
     system.start(sim_delay=0.2, real_delay=0.3)
     _wait(system.optimize(study), 240, system.tmp / "daemon.log")
     trials = system.trials()
@@ -153,12 +158,9 @@ def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(sy
 def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
     # A threshold every filtered ΔH is below: without the floor the study stops once min_iterations (4)
     # trials are told, before the robot has walked three times.
-    study = tmp_path / "floor.toml"
-    study.write_text((Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
-                     .replace('name = "forrester"', 'name = "floor"')
-                     .replace("threshold = 0.002", "threshold = 1e6")
-                     .replace("min_iterations = 20", "min_iterations = 4\nmin_real_trials = 3")
-                     .replace("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 6"))
+    study = _forrester_variant(tmp_path, "floor", ("threshold = 0.002", "threshold = 1e6"),
+                               ("min_iterations = 20", "min_iterations = 4\nmin_real_trials = 3"),
+                               ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 6"))
     system.start(sim_delay=0.2, real_delay=0.3)
     _wait(system.optimize(study), 240, system.tmp / "daemon.log")
     done = [t for t in system.trials() if t.state == "done"]
