@@ -20,6 +20,7 @@ from simreal.broker.common_cli import stop_on_signals
 from simreal.studies import Study, StudyError, load_study, parse_override, parse_study
 
 log = logging.getLogger("simreal.run")
+SIM_NICE = 10  # the sim workers' niceness next to the robot's loops: a tenth of a normal process's CPU share
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -117,9 +118,13 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
                                              "real", "--delay", str(real_delay), "--connect", connect,
                                              "--name", "real-1"])
     else:
+        # The simulations share this machine with the fake robot and the robot worker, whose 100 Hz loops
+        # must not wait for a core: the sims run niced (where SCHED_FIFO is not permitted, nothing else
+        # protects those loops from them).
+        nice = ["--nice", str(SIM_NICE)] if real_on else []
         for i in range(args.sim_workers if sim_on else 0):
             procs.start("sim", f"sim-{i + 1}", ["worker", "sim", "--connect", connect, "--jobs", str(args.jobs),
-                                                 "--name", f"sim-{i + 1}"])
+                                                 "--name", f"sim-{i + 1}", *nice])
         if real_on:
             link = out / "robot.pty"
             fake = procs.start("fake-robot", "fake-robot", ["fake-robot", "--link", str(link), "--seed",

@@ -24,12 +24,29 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
     n_sim, n_real = counts.get("sim", {}).get("done", 0), counts.get("real", {}).get("done", 0)
     if n_real:
         rows.append(("sim trials per real trial", f"{n_sim / n_real:.1f}"))
+    timing = real_timing(run)
+    if timing is not None:
+        rows.append(("real trials' 100 Hz cycles late", timing))
     if recommendation is not None:
         gains = ", ".join(f"{k} = {v:.4g}" for k, v in recommendation["params"].items())
         rows.append(("recommended", gains))
         rows.append(("predicted J_real there", f"{recommendation['predicted_cost']:.4g} ± "
                                                 f"{recommendation['predicted_std']:.2g}"))
     return rows
+
+
+def real_timing(run: RunData) -> str | None:
+    """Late cycles of the real trials (the robot worker records them per trial): their total, the worst
+    trial, and how many trials had any. None when no real trial recorded its timing (a function task)."""
+    rows = [t.components for t in run.done if t.fidelity == "real" and "cycles" in t.components]
+    if not rows:
+        return None
+    late = [r.get("late_cycles", 0.0) for r in rows]
+    cycles = sum(r["cycles"] for r in rows)
+    worst = max(range(len(rows)), key=lambda i: late[i])
+    return (f"{sum(late):.0f} of {cycles:.0f} ({100 * sum(late) / max(cycles, 1):.2f} %); "
+            f"{sum(v > 0 for v in late)} of {len(rows)} trials had any, the worst "
+            f"{late[worst]:.0f} of {rows[worst]['cycles']:.0f}")
 
 
 def _ms(block: dict[str, float]) -> str:

@@ -43,6 +43,8 @@ min_iterations = 4
 max_iterations = 9
 [safety]
 max_fall_probability = 1.0
+[budget]
+max_sim_trials = 5  # so that the robot walks within the 9 iterations
 """
 
 
@@ -123,6 +125,23 @@ def _assert_counts_match(report: str, run_dir: Path) -> None:
     assert table["iterations (results told)"] == str(counts["done"]["sim"] + counts["done"]["real"])
 
 
+def _assert_timing_matches(report: str, run_dir: Path) -> None:
+    """The real trials' late-cycle row sums what the robot worker recorded per trial in the ledger."""
+    import json
+
+    db = sqlite3.connect(f"file:{run_dir / 'ledger.sqlite'}?mode=ro", uri=True)
+    try:
+        rows = [json.loads(c) for (c,) in db.execute(
+            "SELECT components FROM trials WHERE fidelity = 'real' AND state = 'done'")]
+    finally:
+        db.close()
+    assert rows and all(r["cycles"] >= 200 for r in rows), rows  # a 2 s walk at 100 Hz, and its ramp
+    late, cycles = sum(r["late_cycles"] for r in rows), sum(r["cycles"] for r in rows)
+    row = _run_table(report)["real trials' 100 Hz cycles late"]
+    assert row.startswith(f"{late:.0f} of {cycles:.0f} ("), row
+    assert f"{sum(r['late_cycles'] > 0 for r in rows)} of {len(rows)} trials had any" in row, row
+
+
 def test_gait_report_figures_counts_and_improvements(gait_run: Path) -> None:
     assert simreal_main(["report", str(gait_run), "--walks", "3"]) == 0
     report = (gait_run / "report.md").read_text()
@@ -131,6 +150,7 @@ def test_gait_report_figures_counts_and_improvements(gait_run: Path) -> None:
     assert {"posterior.png", "entropy.png", "costs.png", "recommendation.png", "phase.png", "d_bar.png"} <= names
     _assert_pngs(figures)
     _assert_counts_match(report, gait_run)
+    _assert_timing_matches(report, gait_run)
 
     # the improvement figures in the report are the ones the recorded walks give
     ev = json.loads((gait_run / "evaluation.json").read_text())
@@ -169,6 +189,7 @@ def test_function_report_degrades_to_1d(function_run: Path) -> None:
     assert "phase.png" not in report and not (function_run / "evaluation.json").exists()
     assert "f_real at the recommendation" in report
     _assert_counts_match(report, function_run)
+    assert "real trials' 100 Hz cycles late" not in _run_table(report)  # a function has no 100 Hz loop
 
 
 def test_bad_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:

@@ -50,6 +50,11 @@ def test_real_trials_complete_and_a_huge_gain_falls_into_the_safe_state(robot_cl
         assert not sim["fell"]
         assert 0.3 * sim["cost"] < record.cost < 3.0 * sim["cost"], (record.cost, sim["cost"])
         assert record.components["sim_seconds"] == pytest.approx(2.0, abs=0.02)
+        # its timing is kept with it: every 10 ms cycle of the ramp, the settling and the 2 s walk
+        timing = {k: record.components[k] for k in ("cycles", "late_cycles", "missing_imu", "link_retries",
+                                                    "link_timeouts")}
+        assert 200 <= timing["cycles"] <= 400, timing
+        assert 0 <= timing["late_cycles"] < timing["cycles"] and timing["missing_imu"] < 10, timing
 
         huge = {"ankle_tilt.p": 30.0, "ankle_tilt.d": 0.0}
         record = c.wait(c.submit("walk", "real", huge), timeout=60)

@@ -1,6 +1,7 @@
 """`simreal worker sim` against a running broker (real processes, real Zenoh on loopback)."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -30,8 +31,8 @@ def broker(tmp_path: Path):
 
 def test_sim_worker_completes_trials_and_survives_a_bad_one(broker):
     port, procs, tmp = broker
-    procs.append(spawn(["worker", "sim", "--connect", endpoint(port), "--jobs", "2", "--name", "simtest"],
-                       str(tmp / "worker.log")))
+    procs.append(spawn(["worker", "sim", "--connect", endpoint(port), "--jobs", "2", "--name", "simtest",
+                        "--nice", "7"], str(tmp / "worker.log")))
     with Client(endpoint(port), timeout=20.0) as c:
         c.create_study("good", GOOD)
         c.create_study("wrong", WRONG_NAME)
@@ -42,6 +43,12 @@ def test_sim_worker_completes_trials_and_survives_a_bad_one(broker):
         unnamed = c.submit("none", "sim", {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.05}, seed=5)
         after = c.submit("good", "sim", {"ankle_tilt.p": 0.0, "ankle_tilt.d": 0.0}, repeats=3, seed=6)
         records = {t: c.wait(t, timeout=120) for t in (first, bad, unnamed, after)}
+        # --nice 7: the worker and the pool processes that ran the repeats all run 7 below this test
+        worker = procs[-1].pid
+        pool = _descendants(worker)
+        assert len(pool) >= 2, pool
+        for pid in [worker, *pool]:
+            assert os.getpriority(os.PRIO_PROCESS, pid) == os.getpriority(os.PRIO_PROCESS, 0) + 7, pid
     log = (tmp / "worker.log").read_text(errors="replace")
     done = records[first]
     assert done.state == "done", (done, log)
@@ -55,7 +62,25 @@ def test_sim_worker_completes_trials_and_survives_a_bad_one(broker):
     assert records[after].state == "done" and len(records[after].costs) == 3  # the worker carried on
 
 
-def test_worker_command_rejects_bad_options():
-    out = subprocess.run([sys.executable, "-m", "simreal.cli", "worker", "sim", "--jobs", "0"],
+def _descendants(pid: int) -> list[int]:
+    """Every live process below pid (from /proc: ppid is the 4th field of /proc/N/stat)."""
+    parent = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                parent[int(entry.name)] = int((entry / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
+                continue
+    out, frontier = [], [pid]
+    while frontier:
+        kids = [p for p, pp in parent.items() if pp in frontier]
+        out += kids
+        frontier = kids
+    return out
+
+
+@pytest.mark.parametrize("bad", [["--jobs", "0"], ["--nice", "20"], ["--nice", "-1"]])
+def test_worker_command_rejects_bad_options(bad):
+    out = subprocess.run([sys.executable, "-m", "simreal.cli", "worker", "sim", *bad],
                          capture_output=True, text=True, timeout=60)
-    assert out.returncode == 2 and "--jobs" in out.stderr
+    assert out.returncode == 2 and bad[0] in out.stderr, out.stderr

@@ -65,7 +65,11 @@ def test_a_short_ankle2d_run_completes(tmp_path):
     _, trials = read_ledger(str(out / "ledger.sqlite"))
     assert {t.fidelity for t in trials if t.state == "done"} == {"sim", "real"}
     real = [t for t in trials if t.fidelity == "real" and t.state == "done"]
-    assert all(t.components and "stability" in t.components for t in real)
+    assert all(t.components and "stability" in t.components and t.components["cycles"] >= 300 for t in real)
+    # the simulations ran niced next to the robot's loops (the argv each process was started with)
+    started = re.findall(r"started (\S+) \(pid \d+\): simreal (.*)", (out / "run.log").read_text())
+    assert {name for name, argv in started if argv.startswith("worker sim ") and "--nice 10" in argv} == {"sim-1"}
+    assert not any("--nice" in argv for name, argv in started if not argv.startswith("worker sim ")), started
     assert "on_spot_s = 1.5" in (out / "study.toml").read_text()
     assert {"broker.log", "sim-1.log", "fake-robot.log", "robot.log"} <= {p.name for p in (out / "logs").iterdir()}
     assert not any(_alive(pid) for pid in _children(out)), "a process of the run outlived it"

@@ -19,7 +19,7 @@ from collections.abc import Callable
 from simreal.workers.robot import registers as reg
 from simreal.workers.robot.serial_plant import PlantFault, PlantInterrupted, SerialPlant
 
-__all__ = ["run_real_trial", "walk_real", "check_bounds", "ParamsRefused", "PlantFault", "PlantInterrupted"]
+__all__ = ["run_real_trial", "walk_real", "check_bounds", "timing_fields", "ParamsRefused", "PlantFault", "PlantInterrupted"]
 
 
 class ParamsRefused(ValueError):
@@ -79,7 +79,17 @@ def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_0
         plant.close()
     out = trial_fields(result)
     out["safe_state_reached"] = plant.safe_state_reached if result.fell else None
+    out["timing"] = timing_fields(plant)
     return out
+
+
+def timing_fields(plant: SerialPlant) -> dict[str, int]:
+    """How well the walk kept its 100 Hz: a walk whose cycles ran late, or whose IMU packets were lost,
+    was not the controller the parameters describe (the cost measures the machine's load as well). Kept
+    with every real trial so that a suspect cost can be told from a bad controller afterwards."""
+    d = plant.driver.stats
+    return {"cycles": plant.stats.cycles, "late_cycles": plant.stats.late_cycles,
+            "missing_imu": plant.stats.missing_imu, "link_retries": d.retries, "link_timeouts": d.timeouts}
 
 
 def run_real_trial(scenario, params: dict[str, float], port: str, baud: int = 1_000_000,

@@ -102,6 +102,7 @@ class RobotWorker:
                                                  "raw_stability")}
         if out["fell"]:
             components["safe_state_reached"] = float(bool(out["safe_state_reached"]))
+        components |= {k: float(v) for k, v in out["timing"].items()}
         return {"cost": float(out["cost"]), "costs": out["costs"], "fell": bool(out["fell"]),
                 "components": components}
 

@@ -1,6 +1,6 @@
 """`simreal worker sim`: serve simulation trials from the broker with PyBullet.
 
-    simreal worker sim [--connect ENDPOINT] [--jobs J] [--zenoh-config FILE] [--name NAME]
+    simreal worker sim [--connect ENDPOINT] [--jobs J] [--nice N] [--zenoh-config FILE] [--name NAME]
 """
 from __future__ import annotations
 
@@ -17,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_endpoint(parser)
     parser.add_argument("--jobs", type=int, default=1,
                         help=f"processes for a trial's repeats (this machine has {os.cpu_count()} cores)")
+    parser.add_argument("--nice", type=int, default=0, metavar="N",
+                        help="lower this worker's CPU priority by N (0–19; its simulation processes inherit "
+                             "it): on a machine it shares with the robot's 100 Hz loop or the fake robot")
     parser.add_argument("--name", help="worker name (default sim-<host>-<pid>)")
     parser.add_argument("--scenario", help="scenario for assignments whose task names none")
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
@@ -29,6 +32,11 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         print("error: --jobs must be ≥ 1", file=sys.stderr)
         return 2
+    if not 0 <= args.nice <= 19:
+        print("error: --nice must be in 0..19", file=sys.stderr)
+        return 2
+    if args.nice:
+        os.nice(args.nice)  # before the pool starts, so that every simulation process inherits it
     from simreal.workers.gait.scenarios import SCENARIOS
     from simreal.workers.sim.trial import SimTrialRunner
     from simreal.workers.sim.worker import make_evaluate
