@@ -88,6 +88,7 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
         "sim_optimal_over_optimum_pct": 100.0 * (simopt["mean"] / opt["mean"] - 1.0),
         "gap_matters": simopt["mean"] >= 1.10 * opt["mean"],
         "random_search_falls": random_falls,
+        "real_falls_by_method": falls_by_method(runs),
         "mfes": per_seed,
     }
     if per_seed:
@@ -97,4 +98,19 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
                   "real_trials_within_budget", "at_most_half_of_es", "spent_at_most_half_of_es"):
             out[f"seeds_{k}"] = f"{sum(bool(r.get(k)) for r in per_seed)}/{len(per_seed)}"
         out["mfes_real_falls"] = int(sum(r["real_falls"] for r in per_seed))
+    return out
+
+
+def falls_by_method(runs: dict) -> dict[str, dict]:
+    """Per method: real falls and real trials over all its seeds, and in how many seeds the robot never
+    fell (the paper's claim is about one run per scenario; a seed is one such run)."""
+    out: dict[str, dict] = {}
+    for (method, _), r in sorted(runs.items()):
+        if "real_falls" not in r:
+            continue
+        row = out.setdefault(method, {"falls": 0, "real_trials": 0, "seeds": 0, "seeds_without_a_fall": 0})
+        row["falls"] += int(r["real_falls"])
+        row["real_trials"] += int(r.get("real_trials", 0))
+        row["seeds"] += 1
+        row["seeds_without_a_fall"] += int(r["real_falls"] == 0)
     return out

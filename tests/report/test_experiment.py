@@ -77,6 +77,9 @@ def test_targets_verdicts_follow_the_walks() -> None:
     assert out["most_possible_over_expert_pct"] == pytest.approx(20.0)
     assert out["sim_optimal_over_optimum_pct"] == pytest.approx(15.0) and out["gap_matters"]
     assert out["random_search_falls"] == {"random/0": 2} and out["mfes_real_falls"] == 1
+    assert out["real_falls_by_method"] == {
+        "mfes": {"falls": 1, "real_trials": 45, "seeds": 3, "seeds_without_a_fall": 2},
+        "random": {"falls": 2, "real_trials": 0, "seeds": 1, "seeds_without_a_fall": 0}}  # es_real: no counts
     assert out["seeds_within_5pct_of_optimum"] == "2/3" and out["seeds_at_most_half_of_es"] == "2/3"
     assert out["seeds_spent_at_most_half_of_es"] == "1/3"
     assert es_trials_to_reach(trace_es, 10.0) is None
