@@ -302,9 +302,13 @@ class MultiFidelityEntropySearch:
         best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=starts, n_starts=self.n_starts,
                         feasible=feasible)
         if "real" in names and self.safety is not None:
-            seeds = self.safety.seeds  # the fall gate applies to S₀ too
+            # The fall gate applies to S₀ too, but S₀'s gains are declared to walk: a gate stricter than the
+            # prior p₀ (which asks for evidence that a point does not fall) must not shut them out before
+            # any evidence, only a fall probability that the evidence raised above both.
+            seeds = self.safety.seeds
             if max_fall_probability is not None and len(seeds):
-                seeds = seeds[self._fall_prob_unit(seeds) <= float(max_fall_probability)]
+                p_seed = max(float(max_fall_probability), self._fall.prior_probability)
+                seeds = seeds[self._fall_prob_unit(seeds) <= p_seed]
             _consider_seeds(best, es.delta_h, seeds)
         t2 = time.perf_counter()
         raw = {n: best[FIDELITIES[n]][1] for n in names}

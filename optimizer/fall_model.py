@@ -23,6 +23,7 @@ class FallModel:
         if not 0.0 < prior_probability < 1.0:
             raise ValueError("prior fall probability must be in (0, 1)")
         self.kernel = kernel
+        self.prior_probability = float(prior_probability)  # p₀
         prior_var_real = kernel.k_sim.sigma**2 + kernel.k_err.sigma**2
         self.m0 = float(ndtri(prior_probability) * np.sqrt(1.0 + prior_var_real))
         self.newton_iters = newton_iters

@@ -123,3 +123,19 @@ def test_samples_near_the_anchors_lie_in_their_balls():
     near_seed = np.linalg.norm(u - 0.5, axis=1) <= 0.2
     assert 150 < near_seed.sum() < 350  # both anchors are used
     assert len(SafeRealRegion(50.0, 2.0, seeds=np.array([[0.5, 0.5, 0.5]])).sample_near(np.random.default_rng(1), stood)) == 0
+
+
+def test_a_fall_gate_below_the_prior_lets_the_safe_start_walk_until_it_falls_there():
+    """max_fall_probability below the fall prior p₀ (0.1) asks for evidence that a point does not fall:
+    the safe start is declared to walk, so it is asked first; once the robot has fallen there, it is not."""
+    opt = _opt(fall_prior_probability=0.1)
+    _tell_sims(opt)
+    assert opt.fall_probability([[0.35]])[0] > 0.05  # no real evidence at S₀ yet: above the gate
+    s = opt.ask(fidelity="real", max_fall_probability=0.05)
+    assert s.x[0] == pytest.approx(0.35)
+    opt.withdraw(s)
+    for _ in range(3):
+        opt.tell([0.35], "real", 100.0, fell=True)
+    assert opt.fall_probability([[0.35]])[0] > 0.1
+    with pytest.raises(NoFeasiblePoint, match="fall probability"):
+        opt.ask(fidelity="real", max_fall_probability=0.05)
