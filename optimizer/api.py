@@ -258,6 +258,17 @@ class MultiFidelityEntropySearch:
         return np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell]).reshape(
             -1, self.dim)
 
+    def _gated_seeds(self, max_fall_probability: float | None) -> np.ndarray:
+        """The safe starts S₀ that pass the fall gate. The gate applies to S₀ too, but S₀'s gains are
+        declared to walk: a gate stricter than the prior p₀ (which asks for evidence that a point does not
+        fall) must not shut them out before any evidence, only a fall probability that the evidence
+        raised above both."""
+        seeds = self.safety.seeds
+        if max_fall_probability is None or not len(seeds):
+            return seeds
+        p_seed = max(float(max_fall_probability), self._fall.prior_probability)
+        return seeds[self._fall_prob_unit(seeds) <= p_seed]
+
     def _safe_candidates(self, rng: np.random.Generator) -> np.ndarray | None:
         """Starts inside the safe set's step balls (SafeRealRegion.sample_near), or None without a step."""
         if self.safety is None or self.safety.step is None:
@@ -302,14 +313,7 @@ class MultiFidelityEntropySearch:
         best = maximize(es.delta_h, self.dim, rng, deltas, extra_starts=starts, n_starts=self.n_starts,
                         feasible=feasible)
         if "real" in names and self.safety is not None:
-            # The fall gate applies to S₀ too, but S₀'s gains are declared to walk: a gate stricter than the
-            # prior p₀ (which asks for evidence that a point does not fall) must not shut them out before
-            # any evidence, only a fall probability that the evidence raised above both.
-            seeds = self.safety.seeds
-            if max_fall_probability is not None and len(seeds):
-                p_seed = max(float(max_fall_probability), self._fall.prior_probability)
-                seeds = seeds[self._fall_prob_unit(seeds) <= p_seed]
-            _consider_seeds(best, es.delta_h, seeds)
+            _consider_seeds(best, es.delta_h, self._gated_seeds(max_fall_probability))
         t2 = time.perf_counter()
         raw = {n: best[FIDELITIES[n]][1] for n in names}
         per_cost = {n: raw[n] / self.costs[n] for n in names}
@@ -352,19 +356,20 @@ class MultiFidelityEntropySearch:
             self._last_termination_decision = None
 
     # ---- recommend and stop -------------------------------------------------------------------
-    def recommend(self) -> tuple[np.ndarray, float, float]:
+    def recommend(self, max_fall_probability: float | None = None) -> tuple[np.ndarray, float, float]:
         """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data.
 
         With a safe set the minimizer is sought inside it (gains the robot has walked safely near; the
         safe starts count), so that the recommendation is never a place the robot was not allowed to go;
-        without a safe set, or before it holds any point, over the whole box."""
+        max_fall_probability: and where P(fall) ≤ p, the gate the real trials had (the safe starts pass
+        as in `ask`); without a safe set, or before it holds any point, over the whole box."""
         post = self.gp.posterior()
 
         def neg_mean(u: np.ndarray, _: tuple[float, ...]) -> np.ndarray:
             return -post.mean_var(u, 1.0)[0][:, None]
 
         data = self.gp.x if len(self.gp) else None
-        inside = self._real_feasibility(None) if self.safety is not None else None
+        inside = self._real_feasibility(max_fall_probability) if self.safety is not None else None
         best = None
         if inside is not None:
             near = self._safe_candidates(self._rng(2))
@@ -372,7 +377,7 @@ class MultiFidelityEntropySearch:
             starts = np.vstack(parts) if parts else None
             best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})
-            _consider_seeds(best, neg_mean, self.safety.seeds)
+            _consider_seeds(best, neg_mean, self._gated_seeds(max_fall_probability))
             if not np.isfinite(best[1.0][1]):
                 best = None
         if best is None:

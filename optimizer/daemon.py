@@ -327,7 +327,7 @@ class OptimizerDaemon:
         if not self.opt.told:
             return None
         if self._recommendation is None:
-            x, mean, std = self.opt.recommend()
+            x, mean, std = self.opt.recommend(self.study.max_fall_probability)
             self._recommendation = {"params": {n: float(v) for n, v in zip(self.study.param_names, x)},
                                     "predicted_cost": mean, "predicted_std": std}
         return self._recommendation

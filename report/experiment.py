@@ -286,9 +286,9 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                 s = opt.ask(fidelity="sim") if method == "mfes" else opt.ask(fidelity="real")
             r = evaluate(s.fidelity, s.x)
             opt.tell(s.x, s.fidelity, r["cost"], fell=r["fell"])
-            x, m, _ = opt.recommend()
+            x, m, _ = opt.recommend(prior["max_fall_probability"])
             note(x, m)
-        final = opt.recommend()[0]
+        final = opt.recommend(prior["max_fall_probability"])[0]
     elif method == "random":
         stopped_by = "budget"
         rs = GreedyRandomSearch(bounds, seed)

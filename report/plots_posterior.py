@@ -64,7 +64,7 @@ def _posterior_1d(run: RunData, out_dir: Path) -> Path:
         ax.fill_between(xs, m - 2 * s, m + 2 * s, color="gray", alpha=0.3, label="± 2σ")
         _scatter(ax, run, upto, fids, 0, None)
         if opt.told:
-            x, mu, _ = opt.recommend()
+            x, mu, _ = opt.recommend(run.study.max_fall_probability)
             ax.plot([x[0]], [mu], "*", color="gold", markeredgecolor="k", markersize=14, label="recommendation")
         ax.set_title(title)
         ax.set_xlabel(run.names[0])
@@ -77,7 +77,7 @@ def _posterior_1d(run: RunData, out_dir: Path) -> Path:
 def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
     stages = _stages(run)
     opts = [rebuild(run, upto, fids) for _, upto, fids in stages]
-    center = opts[1].recommend()[0]
+    center = opts[1].recommend(run.study.max_fall_probability)[0]
     pairs = slice_pairs(len(run.names))
     fig, axes = plt.subplots(2 * len(pairs), 3, figsize=(14, 4.2 * 2 * len(pairs)), squeeze=False)
     for r, (i, j) in enumerate(pairs):

@@ -93,7 +93,7 @@ def recommendation_history(run: RunData, checkpoints: int = 25) -> list[dict]:
         for trial in done[told:t]:
             opt.tell(run.x(trial), trial.fidelity, float(trial.cost), fell=trial.fell)
         told = t
-        x, mean, std = opt.recommend()
+        x, mean, std = opt.recommend(run.study.max_fall_probability)
         out.append({"told": t, "real_told": sum(d.fidelity == "real" for d in done[:t]),
                     "x": [float(v) for v in x], "mean": mean, "std": std})
     return out

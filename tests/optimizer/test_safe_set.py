@@ -139,3 +139,20 @@ def test_a_fall_gate_below_the_prior_lets_the_safe_start_walk_until_it_falls_the
     assert opt.fall_probability([[0.35]])[0] > 0.1
     with pytest.raises(NoFeasiblePoint, match="fall probability"):
         opt.ask(fidelity="real", max_fall_probability=0.05)
+
+
+def test_the_recommendation_keeps_to_the_fall_gate_when_given_one():
+    """Falls in simulation around the walks' best region raise P(fall) there: the recommendation under
+    the gate moves to gains whose fall probability passes it, at a higher predicted cost."""
+    opt = _opt()
+    _tell_sims(opt)
+    for x, y in ((0.35, 30.0), (0.45, 26.0), (0.5, 22.0)):
+        opt.tell([x], "real", y)
+    for x in (0.48, 0.5, 0.52, 0.5, 0.55):
+        opt.tell([x], "sim", f_sim(x), fell=True)
+    free, mean_free, _ = opt.recommend()
+    assert opt.fall_probability([free])[0] > 0.1
+    gated, mean_gated, _ = opt.recommend(max_fall_probability=0.1)
+    assert opt.fall_probability([gated])[0] <= 0.1 + 1e-9
+    assert mean_gated > mean_free and abs(gated[0] - free[0]) > 0.1
+    assert opt.recommend(max_fall_probability=1.0)[0] == pytest.approx(free)
