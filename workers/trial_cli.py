@@ -4,7 +4,8 @@
                   [--jobs J] [--gui] [--json]
     simreal trial --fidelity real --port /dev/ttyUSB0 [--baud B] [--no-confirm] --scenario ... --params ...
 
-`--params expert` / `--params zero` use the scenario's expert or zero gains.
+`--params expert` / `--params zero` use the scenario's expert or zero gains; `--sequence
+on_spot_s=1,forward_s=2` shortens (or changes) the walk, e.g. for a first walk on new hardware.
 """
 from __future__ import annotations
 
@@ -13,19 +14,19 @@ import json
 import sys
 
 
-def parse_params(text: str) -> dict[str, float]:
-    """"a=1,b=2.5" → {"a": 1.0, "b": 2.5}; a clear ValueError otherwise."""
+def parse_params(text: str, flag: str = "--params") -> dict[str, float]:
+    """"a=1,b=2.5" → {"a": 1.0, "b": 2.5}; a clear ValueError (naming `flag`) otherwise."""
     out: dict[str, float] = {}
     for item in filter(None, (s.strip() for s in text.split(","))):
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
-            raise ValueError(f"--params: {item!r} is not NAME=VALUE")
+            raise ValueError(f"{flag}: {item!r} is not NAME=VALUE")
         try:
             out[name.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"--params: {name.strip()}={value!r} is not a number") from None
+            raise ValueError(f"{flag}: {name.strip()}={value!r} is not a number") from None
         if name.strip() in list(out)[:-1]:
-            raise ValueError(f"--params: {name.strip()} given twice")
+            raise ValueError(f"{flag}: {name.strip()} given twice")
     return out
 
 
@@ -34,6 +35,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", default="zero",
                         help="NAME=VALUE,... (all of the scenario's parameters), or 'expert' or 'zero'")
     parser.add_argument("--fidelity", choices=("sim", "real"), default="sim")
+    parser.add_argument("--sequence", default="", metavar="on_spot_s=S,forward_s=S,forward_speed=V",
+                        help="change the scenario's walking sequence (seconds on the spot, seconds and speed forward)")
     parser.add_argument("--repeats", type=int, default=1, help="sim repeats N (the trial cost is their mean + ν)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--jobs", type=int, default=1, help="processes for the sim repeats")
@@ -54,12 +57,24 @@ def _params(scenario, text: str) -> dict[str, float]:
     return scenario.validate(parse_params(text))
 
 
+def _with_sequence(scenario, text: str):
+    import dataclasses
+
+    changes = parse_params(text, "--sequence") if text else {}
+    known = {f.name for f in dataclasses.fields(scenario.sequence)}
+    unknown = sorted(set(changes) - known)
+    if unknown:
+        raise ValueError(f"--sequence: unknown {', '.join(unknown)}; the sequence has {', '.join(sorted(known))}")
+    return scenario.with_sequence(**changes) if changes else scenario
+
+
 def run(args: argparse.Namespace) -> int:
     from simreal.workers.gait.scenarios import get_scenario
 
     try:
         scenario = get_scenario(args.scenario)
         params = _params(scenario, args.params)
+        scenario = _with_sequence(scenario, args.sequence)
         if args.repeats < 1 or args.jobs < 1:
             raise ValueError("--repeats and --jobs must be ≥ 1")
     except ValueError as exc:
@@ -72,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
         from simreal.workers.robot.real_trial import run_real_trial
 
         try:
-            result = run_real_trial(scenario=scenario.name, params=params, port=args.port, baud=args.baud,
+            result = run_real_trial(scenario=scenario, params=params, port=args.port, baud=args.baud,
                                     confirm=not args.no_confirm, seed=args.seed)
         except Exception as exc:  # noqa: BLE001 - refused params, a link fault, an interrupt: say which
             print(f"simreal trial: real trial ended without a result: {type(exc).__name__}: {exc}",

@@ -49,11 +49,13 @@ def test_simreal_trial_fidelity_real_against_the_fake_robot(fake_robot_factory):
     fake = fake_robot_factory()
     out = subprocess.run([sys.executable, "-m", "simreal.cli", "trial", "--fidelity", "real", "--port",
                           str(fake.link), "--scenario", "ankle2d", "--params", "ankle_tilt.p=0.3,ankle_tilt.d=0",
-                          "--no-confirm", "--json"], capture_output=True, text=True, timeout=120)
+                          "--sequence", "on_spot_s=1,forward_s=2", "--no-confirm", "--json"],
+                         capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert FIELDS <= set(result)
-    assert result["sim_seconds"] == pytest.approx(get_scenario("ankle2d").sequence.duration, abs=0.02) or result["fell"]
+    assert result["sim_seconds"] == pytest.approx(3.0, abs=0.02) or result["fell"]
+    assert result["timing"]["cycles"] >= 300 and result["timing"]["late_cycles"] < result["timing"]["cycles"]
     assert result["wall_seconds"] >= result["sim_seconds"]  # real time
     assert result["distance_m"] is None  # the robot does not know where it is
 

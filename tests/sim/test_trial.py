@@ -89,3 +89,11 @@ def test_trial_command_prints_json_and_rejects_bad_params(tmp_path):
     assert bad.returncode == 2 and "no parameter 'ankle_tilt.x'" in bad.stderr
     worse = subprocess.run([*cmd, "--params", "ankle_tilt.p=abc"], capture_output=True, text=True, timeout=60)
     assert worse.returncode == 2 and "not a number" in worse.stderr
+    short = subprocess.run([*cmd, "--params", "expert", "--sequence", "on_spot_s=0.5,forward_s=1", "--json"],
+                           capture_output=True, text=True, timeout=120)
+    assert short.returncode == 0, short.stderr
+    assert json.loads(short.stdout)["sim_seconds"] == pytest.approx(1.5)
+    for seq, why in (("on_spot_s=1,backward_s=2", "unknown backward_s"), ("on_spot_s=-1", "must be ≥ 0"),
+                     ("forward_s=x", "--sequence: forward_s='x' is not a number")):
+        bad = subprocess.run([*cmd, "--sequence", seq], capture_output=True, text=True, timeout=60)
+        assert bad.returncode == 2 and why in bad.stderr, (seq, bad.stderr)
