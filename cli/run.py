@@ -119,8 +119,9 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
                                              "--name", "real-1"])
     else:
         # The simulations share this machine with the fake robot and the robot worker, whose 100 Hz loops
-        # must not wait for a core: the sims run niced (where SCHED_FIFO is not permitted, nothing else
-        # protects those loops from them).
+        # must not wait for a core: the sims run niced. Where SCHED_FIFO is permitted it ranks the loops
+        # first anyway (measured: the same late cycles with or without, README); where it is not, this is
+        # what does.
         nice = ["--nice", str(SIM_NICE)] if real_on else []
         for i in range(args.sim_workers if sim_on else 0):
             procs.start("sim", f"sim-{i + 1}", ["worker", "sim", "--connect", connect, "--jobs", str(args.jobs),

@@ -21,12 +21,12 @@ def parse_params(text: str, flag: str = "--params") -> dict[str, float]:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise ValueError(f"{flag}: {item!r} is not NAME=VALUE")
+        if name.strip() in out:
+            raise ValueError(f"{flag}: {name.strip()} given twice")
         try:
             out[name.strip()] = float(value)
         except ValueError:
             raise ValueError(f"{flag}: {name.strip()}={value!r} is not a number") from None
-        if name.strip() in list(out)[:-1]:
-            raise ValueError(f"{flag}: {name.strip()} given twice")
     return out
 
 
