@@ -27,6 +27,23 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     ev1 = json.loads((tmp_path / "evaluation.json").read_text())
     assert all(len(v["walks"]) == 2 for v in ev1.values())
 
+    # the replay of MF-ES's decisions asks exactly the recorded trials, and a threshold that every F_t
+    # passes stops the run as soon as min_iterations allows, one that none passes never
+    from simreal.report.stop_replay import main as replay_main
+    from simreal.report.stop_replay import replay_decisions, stop_point
+
+    rows = replay_decisions(tmp_path, cfg, 0)
+    assert len(rows) == 3 and all(r["reproduced"] for r in rows)
+    assert all(r["filtered"] > 0 for r in rows)
+    trace = json.loads((tmp_path / "runs" / "mfes_0.json").read_text())["trace"]
+    assert stop_point(rows, trace, float("inf"), 1, 0) == 1 and stop_point(rows, trace, 0.0, 1, 0) is None
+    assert stop_point(rows, trace, float("inf"), 2, 0) == 2
+    assert replay_main([str(tmp_path), "--threshold", "1e9"]) == 0
+    replayed = json.loads((tmp_path / "stop_replay_1e+09.json").read_text())
+    floor = first["prior"]["min_real_trials"]  # the study's 12, capped by this toy's budget of 1
+    assert replayed[0]["reproduced"] == 3 and replayed[0]["stop"] == stop_point(rows, trace, 1e9, 1, floor)
+    assert replayed[0]["real_trials"] == (trace[replayed[0]["stop"] - 1] if replayed[0]["stop"] else trace[-1])["real"]
+
     more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides, refine_evals=3, refine_walks=2)
     second = run_experiment(more, tmp_path, log=lambda _: None)
     ev2 = json.loads((tmp_path / "evaluation.json").read_text())
