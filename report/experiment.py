@@ -229,6 +229,17 @@ def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: 
                                       **safety)
 
 
+def next_fidelity(method: str, told: int, told_real: int, max_sim: int | None,
+                  real_limit: int) -> tuple[bool, str | None]:
+    """(sims left, the fidelity to ask: None for MF-ES's own choice) after `told` trials: real-only ES
+    always asks the robot; MF-ES chooses until the robot's budget is spent, then simulates, and once the
+    sim budget is spent only the robot is left (the daemon's order)."""
+    sim_left = max_sim is None or told - told_real < max_sim
+    if method == "es_real" or not sim_left:
+        return sim_left, "real"
+    return sim_left, None if told_real < real_limit else "sim"
+
+
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
     """One method with one seed: its trials, its recommendation after each trial, its final gains."""
     from simreal.optimizer.api import NoFeasiblePoint
@@ -265,7 +276,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
         max_sim = prior.get("max_sim_trials")  # the study's sim budget: then the robot's turn, as in the daemon
         while True:
             n_real = sum(t["fidelity"] == "real" for t in trials)
-            sim_left = max_sim is None or len(trials) - n_real < max_sim
+            sim_left, fid = next_fidelity(method, len(trials), n_real, max_sim, real_limit)
             if method == "es_real" and n_real >= real_limit:
                 stopped_by = "budget"
                 break
@@ -275,7 +286,6 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                               else "budget" if not sim_left and n_real >= real_limit else None)
                 if stopped_by:
                     break
-            fid = "real" if method == "es_real" or not sim_left else (None if n_real < real_limit else "sim")
             try:
                 s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:

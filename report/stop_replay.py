@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from simreal.report.experiment import (EVAL_SEED0, ExperimentConfig, _optimizer, _pool_map, _summary, _walks_job,
-                                       model_settings)
+                                       model_settings, next_fidelity)
 
 
 def load_config(out: Path) -> ExperimentConfig:
@@ -29,23 +29,25 @@ def load_config(out: Path) -> ExperimentConfig:
     return ExperimentConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in cfg.items()})
 
 
-def replay_decisions(out: Path, cfg: ExperimentConfig, seed: int) -> list[dict]:
+def load_prior(out: Path, cfg: ExperimentConfig) -> dict:
+    """The optimizer settings the experiment's runs had (from its grids and the study, as it made them)."""
+    sim, real = (json.loads((out / f"grid_{k}.json").read_text()) for k in ("sim", "real"))
+    return model_settings(cfg, sim, real)
+
+
+def replay_decisions(out: Path, cfg: ExperimentConfig, prior: dict, seed: int) -> list[dict]:
     """Per recorded trial i: the replayed decision's E[ΔH] ("gain"), F_t after it ("filtered"), the real
-    trials told before it, and whether the replay asked the recorded point ("reproduced"). The fidelity
-    rule is `experiment.run_method`'s."""
+    trials told before it, and whether the replay asked the recorded point ("reproduced")."""
     from simreal.optimizer.api import NoFeasiblePoint
     from simreal.workers.gait.scenarios import get_scenario
 
     scenario = get_scenario(cfg.scenario)
-    sim, real = (json.loads((out / f"grid_{k}.json").read_text()) for k in ("sim", "real"))
-    prior = model_settings(cfg, sim, real)
     run = json.loads((out / "runs" / f"mfes_{seed}.json").read_text())
     opt = _optimizer(cfg, list(scenario.bounds.values()), prior, seed, dict(prior["costs"]))
     real_limit, max_sim = cfg.real_budget(len(scenario.names)), prior.get("max_sim_trials")
     rows, n_real = [], 0
     for i, t in enumerate(run["trials"]):
-        sim_left = max_sim is None or i - n_real < max_sim
-        fid = "real" if not sim_left else (None if n_real < real_limit else "sim")
+        _, fid = next_fidelity("mfes", i, n_real, max_sim, real_limit)
         try:
             s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
         except NoFeasiblePoint:
@@ -78,14 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--walks", type=int, default=0, help="walk each stop's recommendation this often")
     args = parser.parse_args(argv)
     cfg = load_config(args.out)
-    min_real = json.loads((args.out / "experiment.json").read_text())["prior"].get("min_real_trials", 0)
+    prior = load_prior(args.out, cfg)
+    min_real = prior.get("min_real_trials", 0)
     from simreal.workers.gait.scenarios import get_scenario
 
     names = get_scenario(cfg.scenario).names
     result, jobs = [], []
     for seed in cfg.seeds:
         run = json.loads((args.out / "runs" / f"mfes_{seed}.json").read_text())
-        rows = replay_decisions(args.out, cfg, seed)
+        rows = replay_decisions(args.out, cfg, prior, seed)
         stop = stop_point(rows, run["trace"], args.threshold, cfg.min_iterations, min_real)
         at = run["trace"][(stop or len(run["trace"])) - 1]
         falls = sum(t["fell"] for t in run["trials"][:stop] if t["fidelity"] == "real")

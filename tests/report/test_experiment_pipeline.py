@@ -30,9 +30,9 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     # the replay of MF-ES's decisions asks exactly the recorded trials, and a threshold that every F_t
     # passes stops the run as soon as min_iterations allows, one that none passes never
     from simreal.report.stop_replay import main as replay_main
-    from simreal.report.stop_replay import replay_decisions, stop_point
+    from simreal.report.stop_replay import load_prior, replay_decisions, stop_point
 
-    rows = replay_decisions(tmp_path, cfg, 0)
+    rows = replay_decisions(tmp_path, cfg, load_prior(tmp_path, cfg), 0)
     assert len(rows) == 3 and all(r["reproduced"] for r in rows)
     assert all(r["filtered"] > 0 for r in rows)
     trace = json.loads((tmp_path / "runs" / "mfes_0.json").read_text())["trace"]
