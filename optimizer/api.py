@@ -38,7 +38,9 @@ class Suggestion:
     """x: parameters; fidelity: "sim" | "real"; gain: ΔH; gain_per_cost: ΔH/w of the chosen fidelity;
     gains: ΔH_i/w_i per fidelity compared (what the choice maximized); raw_gains: ΔH_i per fidelity;
     candidates: the best x per fidelity; entropy: H(p_min) before the step; timings: seconds per phase;
-    decision: the ask's sequence number."""
+    decision: the ask's sequence number; choice: the fidelity the comparison chose, and stop_value its ΔH,
+    what the entropy criterion records (they differ from fidelity and gain only when the choice could not
+    run: `ask(available=...)`)."""
 
     x: np.ndarray
     fidelity: str
@@ -50,6 +52,14 @@ class Suggestion:
     entropy: float
     timings: dict[str, float] = field(default_factory=dict)
     decision: int = -1  # sequence number of this ask (history[i]["decision"]), for withdraw()
+    choice: str = ""  # the fidelity argmax ΔH_i/w_i chose; "" = `fidelity`
+    stop_value: float = math.nan  # ΔH of the choice; nan = `gain`
+
+    def __post_init__(self) -> None:
+        if not self.choice:
+            object.__setattr__(self, "choice", self.fidelity)
+        if math.isnan(self.stop_value):
+            object.__setattr__(self, "stop_value", self.gain)
 
 
 @dataclass
@@ -286,13 +296,25 @@ class MultiFidelityEntropySearch:
         return np.random.default_rng([self.seed, len(self.told), len(self._pending), salt])
 
     # ---- ask ----------------------------------------------------------------------------------
-    def ask(self, fidelity: str | None = None, max_fall_probability: float | None = None) -> Suggestion:
+    def ask(self, fidelity: str | None = None, max_fall_probability: float | None = None,
+            available: tuple[str, ...] | None = None) -> Suggestion:
         """The argmax over x (and over fidelities unless one is given) of ΔH/w; registers it as pending.
 
         max_fall_probability restricts real candidates to P(fall) <= p, and a configured safe set
         (safe_cost_limit) to μ_real + β σ_real <= J_safe or the safe starts; NoFeasiblePoint if none is found.
+
+        available: the fidelities that can run now (None: all), for a choice whose winner may be out of
+        budget. The choice is still made over every fidelity and its ΔH is what the entropy criterion
+        records, as in the paper's sequential loop where both fidelities are always on offer; the
+        suggestion is the best available point. Without it, asking only the real fidelity once the sims
+        are spent would judge the stop on ΔH_real alone, which stays well above a threshold the choice
+        between the fidelities reaches (termination.py).
         """
         names = [self._check_fidelity(fidelity)] if fidelity is not None else sorted(self.costs)
+        if available is not None:
+            available = tuple(self._check_fidelity(f) for f in available)
+            if not set(available) & set(names):
+                raise ValueError(f"none of the available fidelities {list(available)} is asked ({names})")
         if max_fall_probability is not None and not 0.0 <= float(max_fall_probability) <= 1.0:
             raise ValueError("max_fall_probability must be in [0, 1]")
         t0 = time.perf_counter()
@@ -323,21 +345,26 @@ class MultiFidelityEntropySearch:
             if self.safety is not None:
                 why.append(f"real-cost bound μ + {self.safety.beta:g}σ <= {self.safety.max_cost:g} (the safe set)")
             raise NoFeasiblePoint(f"no {'/'.join(names)} point with {' and '.join(why) or 'a finite gain'}")
-        chosen = max(ok, key=lambda n: per_cost[n])
+        choice = max(ok, key=lambda n: per_cost[n])
+        runnable = [n for n in ok if available is None or n in available]
+        if not runnable:
+            raise NoFeasiblePoint(f"no {'/'.join(available or ())} point is feasible (the choice was {choice})")
+        chosen = max(runnable, key=lambda n: per_cost[n])
         u = best[FIDELITIES[chosen]][0]
         s = Suggestion(
             x=self._from_unit(u), fidelity=chosen, gain=float(raw[chosen]), gain_per_cost=float(per_cost[chosen]),
             gains=per_cost, raw_gains=raw,
             candidates={n: self._from_unit(best[FIDELITIES[n]][0]) for n in names},
-            entropy=es.entropy, decision=self._decisions,
+            entropy=es.entropy, decision=self._decisions, choice=choice, stop_value=float(raw[choice]),
             timings={"posterior": tp - t0, "representers": es.timings["representers"], "ep": es.timings["ep"],
                      "representers_ep": t1 - t0, "acquisition": t2 - t1, "total": t2 - t0,
                      "ep_sweeps": float(es.pmin.sweeps), "delta_h_evaluations": float(es.n_evaluated)},
         )
         self._pending.append((u.copy(), chosen))
-        filtered = self.termination.update(s.gain)
+        filtered = self.termination.update(s.stop_value)
         self._last_termination_decision = self._decisions
         self.history.append({"decision": self._decisions, "entropy": es.entropy, "delta_h": s.gain,
+                             "stop_value": s.stop_value, "choice": choice,
                              "gain_per_cost": s.gain_per_cost, "filtered": filtered, "fidelity": chosen,
                              "x": s.x.copy(), "y": None, "gains": dict(per_cost), "u": u.copy()})
         self._decisions += 1

@@ -15,9 +15,11 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    real safe set (optimizer/safety.py: the expert's gains first, then where μ_real + βσ_real ≤ J_safe
    within a step of a real trial that stood). The robot walks only if
    ΔH_real/w_real beats ΔH_sim/w_sim — the paper's rule; otherwise the robot waits and saves wear. Once
-   the study's sim budget (`budget.max_sim_trials`) is spent the ask is over the real fidelity alone, so
-   the iterations left are the robot's: with parallel simulations and one slow robot the sims would
-   otherwise take nearly all of `max_iterations` (ankle2d: 143 of 150 before the cap, 125 + 25 with it);
+   the study's sim budget (`budget.max_sim_trials`) is spent the robot walks the best real point, so the
+   iterations left are the robot's: with parallel simulations and one slow robot the sims would
+   otherwise take nearly all of `max_iterations` (ankle2d: 143 of 150 before the cap, 125 + 25 with it).
+   The choice between the fidelities is still made (`ask(available=("real",))`) and is what the stopping
+   rule sees;
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 
@@ -25,7 +27,12 @@ The entropy stopping rule (filtered E[ΔH] below a threshold) is fed only with *
 asks of step 3, where MF-ES chose between the fidelities as in the paper's sequential loop. A forced sim
 ask of step 4 reports the best a simulation can still tell, which goes to zero once J_sim is known while
 a real trial may still be informative; counting it would stop the study before the robot has explored.
-Without a real fidelity every ask is free.
+Without a real fidelity every ask is free. After the sim budget the rule records the ΔH of the fidelity
+the choice picked, not of the real trial walked, so that it stops where the paper's loop (and the
+experiment harness, which runs it) would: when the best use of the next iteration is a simulation that
+would tell little. Fed with ΔH_real alone it never stopped the main job (ΔH_real 0.05–0.15 to the 25th
+real trial, while the choice had turned to simulations worth 0.014–0.034 from the 15th on; replayed on a
+`simreal run` ledger, 14 Dec 2026).
 """
 from __future__ import annotations
 
@@ -135,7 +142,7 @@ class OptimizerDaemon:
         for record in sorted(records, key=lambda r: r.created):  # decisions in the order they were made
             meta = getattr(record, "meta", None) or {}
             if meta.get("free") and "delta_h" in meta:
-                self.stopping.update(float(meta["delta_h"]))
+                self.stopping.update(float(meta.get("stop_value", meta["delta_h"])))
             self._count_submission(record.fidelity)
         for record in sorted(records, key=lambda r: (r.state not in PENDING_STATES, r.finish_seq)):
             x = self._x(record.params)
@@ -228,10 +235,10 @@ class OptimizerDaemon:
 
     def _submit(self, s: Suggestion, fidelity: str, free: bool) -> str:
         params = {name: float(v) for name, v in zip(self.study.param_names, s.x)}
-        filtered = self.stopping.update(float(s.gain)) if free else None
+        filtered = self.stopping.update(float(s.stop_value)) if free else None
         meta = {"delta_h": float(s.gain), "gain_per_cost": float(s.gain_per_cost), "entropy": float(s.entropy),
                 "gains": {k: float(v) for k, v in s.gains.items()}, "free": free, "filtered": filtered,
-                "told": len(self.opt.told)}
+                "told": len(self.opt.told), "choice": s.choice, "stop_value": float(s.stop_value)}
         repeats = self.study.fidelities[fidelity].repeats
         trial_seed = (self.seed * 1_000_003 + self._submitted) % 2**31
         trial_id = self.client.submit(self.study.name, fidelity, params, repeats=repeats, seed=trial_seed,
@@ -280,7 +287,8 @@ class OptimizerDaemon:
         sim = any(w["fidelity"] == "sim" for w in alive) and self._budget_left("sim")
         if robot:
             try:
-                s = self.opt.ask(fidelity=None if sim else "real", max_fall_probability=self.study.max_fall_probability)
+                s = self.opt.ask(available=None if sim else ("real",),
+                                 max_fall_probability=self.study.max_fall_probability)
                 self._submit(s, s.fidelity, free=True)
                 return
             except NoFeasiblePoint:
@@ -291,7 +299,7 @@ class OptimizerDaemon:
     def _offer_robot(self, sim_slot_free: bool) -> None:
         sim_ok = self._budget_left("sim")
         try:
-            s = self.opt.ask(fidelity=None if sim_ok else "real",
+            s = self.opt.ask(available=None if sim_ok else ("real",),
                              max_fall_probability=self.study.max_fall_probability)
         except NoFeasiblePoint:
             self._robot_waiting = "no real candidate is safe (fall model, safe set)"

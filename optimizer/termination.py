@@ -13,6 +13,11 @@ it tells little about the minimum, so ΔH is small because the robot may not yet
 not because the answer is known. Measured on arm_ankle4d (experiment harness, 200 iterations, threshold
 0.002): without the floor seed 0 stopped after 3 real trials, recommending gains 13.8 % better than the
 expert's, where seed 1, not stopped, reached 30.8 % after 35.
+
+E[ΔH(x_t)] is the gain of the fidelity the choice argmax ΔH_i/w_i picked, also when that fidelity cannot
+run (its budget spent: `ask(available=...)`, `Suggestion.stop_value`), so that the criterion means the
+same in the paper's sequential loop and in the daemon, whose parallel sims spend their budget while the
+robot has walked a few times.
 """
 from __future__ import annotations
 

@@ -230,14 +230,16 @@ def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: 
 
 
 def next_fidelity(method: str, told: int, told_real: int, max_sim: int | None,
-                  real_limit: int) -> tuple[bool, str | None]:
-    """(sims left, the fidelity to ask: None for MF-ES's own choice) after `told` trials: real-only ES
-    always asks the robot; MF-ES chooses until the robot's budget is spent, then simulates, and once the
-    sim budget is spent only the robot is left (the daemon's order)."""
+                  real_limit: int) -> tuple[bool, dict[str, Any]]:
+    """(sims left, the next ask's fidelity options) after `told` trials: real-only ES always asks the
+    robot; MF-ES chooses until the robot's budget is spent, then simulates, and once the sim budget is
+    spent only the robot is left, the choice still made for the stopping rule (the daemon's order)."""
     sim_left = max_sim is None or told - told_real < max_sim
-    if method == "es_real" or not sim_left:
-        return sim_left, "real"
-    return sim_left, None if told_real < real_limit else "sim"
+    if method == "es_real":
+        return sim_left, {"fidelity": "real"}
+    if not sim_left:
+        return sim_left, {"available": ("real",)}
+    return sim_left, {} if told_real < real_limit else {"fidelity": "sim"}
 
 
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
@@ -276,7 +278,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
         max_sim = prior.get("max_sim_trials")  # the study's sim budget: then the robot's turn, as in the daemon
         while True:
             n_real = sum(t["fidelity"] == "real" for t in trials)
-            sim_left, fid = next_fidelity(method, len(trials), n_real, max_sim, real_limit)
+            sim_left, which = next_fidelity(method, len(trials), n_real, max_sim, real_limit)
             if method == "es_real" and n_real >= real_limit:
                 stopped_by = "budget"
                 break
@@ -287,7 +289,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                 if stopped_by:
                     break
             try:
-                s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
+                s = opt.ask(**which, max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
                 if method == "mfes" and not sim_left:
                     stopped_by = "no safe real candidate and no simulation left"

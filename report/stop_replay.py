@@ -47,9 +47,9 @@ def replay_decisions(out: Path, cfg: ExperimentConfig, prior: dict, seed: int) -
     real_limit, max_sim = cfg.real_budget(len(scenario.names)), prior.get("max_sim_trials")
     rows, n_real = [], 0
     for i, t in enumerate(run["trials"]):
-        _, fid = next_fidelity("mfes", i, n_real, max_sim, real_limit)
+        _, which = next_fidelity("mfes", i, n_real, max_sim, real_limit)
         try:
-            s = opt.ask(fidelity=fid, max_fall_probability=prior["max_fall_probability"])
+            s = opt.ask(**which, max_fall_probability=prior["max_fall_probability"])
         except NoFeasiblePoint:
             s = opt.ask(fidelity="sim")
         hit = bool(np.allclose(s.x, t["x"], atol=1e-6) and s.fidelity == t["fidelity"])

@@ -235,3 +235,44 @@ def test_cold_start_asks_from_the_prior_and_recommend_needs_no_data():
     assert mean == pytest.approx(200.0 - 250.0) and std == pytest.approx(np.hypot(400.0, 400.0), rel=1e-6)
     real_only = MultiFidelityEntropySearch([(0.0, 1.0)], {"real": 1.0}, n_starts=32)
     assert real_only.ask().fidelity == "real"
+
+
+def test_available_runs_the_best_available_point_but_records_the_choice_for_the_stopping_rule():
+    # Two optimizers with the same tells make the same decision; one of them may not run the fidelity
+    # the comparison picks (a spent budget) and must get the other fidelity's best point instead, while
+    # its entropy criterion records the ΔH of what the comparison picked, as the free ask does.
+    free_opt, limited = _opt(), _opt()
+    for x, f, y in _tells():
+        free_opt.tell(x, f, y)
+        limited.tell(x, f, y)
+    free = free_opt.ask()
+    other = "sim" if free.fidelity == "real" else "real"
+    s = limited.ask(available=(other,))
+    assert s.fidelity == other and s.choice == free.fidelity == free.choice
+    np.testing.assert_allclose(s.x, free.candidates[other])
+    assert s.gain == pytest.approx(free.raw_gains[other]) and s.stop_value == pytest.approx(free.gain)
+    assert s.gain != pytest.approx(s.stop_value)
+    assert limited.termination.values == [pytest.approx(free.gain)] == free_opt.termination.values
+    assert limited.history[-1]["fidelity"] == other and limited.history[-1]["choice"] == free.fidelity
+    assert [f for _, f in limited.pending] == [other]
+    limited.tell(s.x, other, float(BRANIN(s.x, other)))
+    assert limited.pending == []
+    # a suggestion that could run its choice carries it as both
+    assert free.choice == free.fidelity and free.stop_value == free.gain
+
+
+def test_available_refuses_fidelities_it_cannot_offer_and_an_infeasible_runnable_one():
+    opt = _opt()
+    with pytest.raises(ValueError, match="none of the available"):
+        opt.ask(fidelity="sim", available=("real",))
+    with pytest.raises(ValueError, match="unknown fidelity"):
+        opt.ask(available=("robot",))
+    rng = np.random.default_rng(0)
+    lo, hi = np.array(BRANIN.bounds).T
+    for _ in range(20):
+        x = lo + rng.uniform(size=2) * (hi - lo)
+        opt.tell(x, "real", 100.0, fell=True)  # the robot falls everywhere: no real point passes a gate of 0
+    with pytest.raises(NoFeasiblePoint):
+        opt.ask(available=("real",), max_fall_probability=0.0)
+    assert opt.pending == [] and opt.termination.values == []
+    assert opt.ask(max_fall_probability=0.0).fidelity == "sim"  # the sim could still run

@@ -153,6 +153,15 @@ def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(sy
     assert system.result()["stopped_by"] == "max_iterations"
     last_sim = max(t.created for t in done["sim"])
     assert sum(t.created > last_sim for t in done["real"]) >= 8 - 3  # most real trials after the sims ran out
+    # After the sim budget the robot's asks still choose between the fidelities, and the stopping rule
+    # records the ΔH of the choice (a simulation, once it is the better use of an iteration), not the walk's.
+    costs = {"sim": 1.0, "real": 5.0}
+    late = [t.meta for t in done["real"] if t.created > last_sim]  # asked with the sim budget spent
+    assert late and all(set(m["gains"]) == {"sim", "real"} for m in late), late
+    for m in late:
+        assert m["choice"] == max(m["gains"], key=m["gains"].get)
+        assert m["stop_value"] == pytest.approx(m["gains"][m["choice"]] * costs[m["choice"]])
+    assert any(m["choice"] == "sim" and m["stop_value"] != pytest.approx(m["delta_h"]) for m in late), late
 
 
 def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
