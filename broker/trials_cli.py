@@ -10,6 +10,7 @@ import sys
 from simreal.broker.client import BrokerError, Client, TrialRecord
 from simreal.broker.common_cli import add_connection
 from simreal.protocol.messages import FIDELITIES, STATES
+from simreal.protocol.params_text import format_params, parse_params
 from simreal.protocol.records import RECORD_FIELDS
 
 
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p = sub.add_parser("submit", help="submit one trial by hand")
     p.add_argument("--study", required=True)
     p.add_argument("--fidelity", choices=FIDELITIES, required=True)
-    p.add_argument("--params", required=True, type=parse_params, help="k=v,k=v,...")
+    p.add_argument("--params", required=True, type=parse_params_arg, help="k=v,k=v,...")
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--priority", type=int, default=0)
@@ -50,23 +51,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            help="read this ledger file directly (read-only) instead of asking the broker")
 
 
-def parse_params(text: str) -> dict[str, float]:
-    params = {}
-    for item in filter(None, (s.strip() for s in text.split(","))):
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise argparse.ArgumentTypeError(f"expected k=v, got {item!r}")
-        try:
-            params[key.strip()] = float(value)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{key.strip()}: {value!r} is not a number") from None
+def parse_params_arg(text: str) -> dict[str, float]:
+    """argparse's type for --params: protocol.params_text's parser, and at least one parameter."""
+    try:
+        params = parse_params(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e).removeprefix("--params: ")) from None
     if not params:
         raise argparse.ArgumentTypeError("no parameters given")
     return params
 
 
 def _line(r: TrialRecord) -> str:
-    params = ",".join(f"{k}={v:.6g}" for k, v in r.params.items())
+    params = format_params(r.params)
     cost = "" if r.cost is None else f"{r.cost:.6g}"
     return f"{r.trial_id:22} {r.study:16} {r.fidelity:5} {r.state:11} {len(r.attempts):>3} {cost:>12} {params}"
 

@@ -13,21 +13,7 @@ import argparse
 import json
 import sys
 
-
-def parse_params(text: str, flag: str = "--params") -> dict[str, float]:
-    """"a=1,b=2.5" → {"a": 1.0, "b": 2.5}; a clear ValueError (naming `flag`) otherwise."""
-    out: dict[str, float] = {}
-    for item in filter(None, (s.strip() for s in text.split(","))):
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip():
-            raise ValueError(f"{flag}: {item!r} is not NAME=VALUE")
-        if name.strip() in out:
-            raise ValueError(f"{flag}: {name.strip()} given twice")
-        try:
-            out[name.strip()] = float(value)
-        except ValueError:
-            raise ValueError(f"{flag}: {name.strip()}={value!r} is not a number") from None
-    return out
+from simreal.protocol.params_text import parse_params
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

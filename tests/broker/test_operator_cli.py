@@ -1,6 +1,7 @@
 """The operator commands against a real broker: status, trials list/show/export/submit."""
 from __future__ import annotations
 
+import argparse
 import csv
 import io
 import json
@@ -9,7 +10,7 @@ import pytest
 
 from broker_cluster import STUDY
 from simreal.broker.processes import wait_workers
-from simreal.broker.trials_cli import parse_params
+from simreal.broker.trials_cli import parse_params_arg
 
 pytestmark = pytest.mark.slow
 
@@ -55,11 +56,14 @@ def test_status_list_show_export_and_submit(cluster):
     assert bad.returncode == 1 and "unknown trial 'nope'" in bad.stderr
 
 
-def test_params_parse_or_explain():
-    assert parse_params("kp=1.5, kd=-2") == {"kp": 1.5, "kd": -2.0}
-    for text in ("kp", "kp=abc", ",", "=1"):
-        with pytest.raises(Exception, match="expected k=v|not a number|no parameters"):
-            parse_params(text)
+@pytest.mark.parametrize("text, why", [("kp", "'kp' is not NAME=VALUE"), ("kp=abc", "kp='abc' is not a number"),
+                                       (",", "no parameters given"), ("=1", "'=1' is not NAME=VALUE"),
+                                       ("kp=1,kp=2", "kp given twice")])
+def test_params_parse_or_explain(text, why):
+    assert parse_params_arg("kp=1.5, kd=-2") == {"kp": 1.5, "kd": -2.0}
+    with pytest.raises(argparse.ArgumentTypeError) as e:
+        parse_params_arg(text)
+    assert str(e.value) == why
 
 
 def test_list_show_and_export_read_a_ledger_file_without_a_broker(cluster):
