@@ -4,7 +4,9 @@ fidelity, and the recommendation's predicted real cost over time.
 Entropy: E[ΔH(x_t)] of each decision's chosen point and the filtered value
     F_t = (1 − v) E[ΔH(x_{t−1})] + v E[ΔH(x_t)],
 both as the daemon recorded them with the trial request; the threshold as a line and the stopping point
-(the run's last decision, with the reason it stopped) as a marker.
+(the run's last decision, with the reason it stopped) as a marker. The chosen point is the winner of the
+choice between the fidelities (`stop_value`, what the criterion saw): once the sim budget is spent a
+simulation may win while the robot walks, drawn hollow.
 """
 from __future__ import annotations
 
@@ -27,13 +29,19 @@ def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
     if not decisions:
         return None
     it = np.arange(1, len(decisions) + 1)
-    raw = np.array([d["delta_h"] for d in decisions], float)
+    raw = np.array([d.get("stop_value", d["delta_h"]) for d in decisions], float)
     filt = np.array([np.nan if d.get("filtered") is None else d["filtered"] for d in decisions], float)
-    fid = np.array([d["fidelity"] for d in decisions])
+    ran = np.array([d["fidelity"] for d in decisions])
+    choice = np.array([d.get("choice", d["fidelity"]) for d in decisions])
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(it, raw, color="0.6", lw=1, label="E[ΔH] of the chosen point (raw)")
     for f, color in (("sim", SIM_COLOR), ("real", REAL_COLOR)):
-        ax.scatter(it[fid == f], raw[fid == f], s=10, c=color, label=f"{f} decision", zorder=3)
+        ax.scatter(it[(choice == f) & (ran == f)], raw[(choice == f) & (ran == f)], s=10, c=color,
+                   label=f"{f} decision", zorder=3)
+    walked = (choice == "sim") & (ran == "real")
+    if walked.any():
+        ax.scatter(it[walked], raw[walked], s=18, facecolors="none", edgecolors=SIM_COLOR, zorder=3,
+                   label="sim chosen, sim budget spent: the robot walked")
     ax.plot(it, filt, color="k", lw=1.8, label=f"filtered (v = {run.study.termination.velocity:g})")
     thr = run.study.termination.threshold
     if thr > 0:
