@@ -9,7 +9,8 @@ on — finished trials are told again, unfinished ones become pending, nothing i
 At every event (a result, a worker joining or leaving, a tick) the daemon
 
 1. tells finished trials (done → tell(x, fidelity, J, fell); failed or abandoned → forget the pending point);
-2. stops when the entropy criterion, the iteration limit or the budget says so;
+2. stops when the entropy criterion, the iteration limit or the budget says so, or when no real point is
+   safe, no trial is in flight and the sim budget is spent (nothing could change that any more);
 3. offers the free robot a trial: one ask over both fidelities, with real candidates restricted to a fall
    probability ≤ the study's threshold (the sim trials' fall model) and, when the study has one, to the
    real safe set (optimizer/safety.py: the expert's gains first, then where μ_real + βσ_real ≤ J_safe
@@ -126,6 +127,7 @@ class OptimizerDaemon:
     _recommendation: dict[str, Any] | None = field(init=False, default=None)
     _started: float = field(init=False, default_factory=time.monotonic)
     _robot_waiting: str | None = field(init=False, default=None)
+    _no_safe_real_at: int | None = field(init=False, default=None)  # told count when no real point was safe
     _interrupted: set[str] = field(init=False, default_factory=set)
 
     def __post_init__(self) -> None:
@@ -227,6 +229,9 @@ class OptimizerDaemon:
             return "entropy"
         if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:
             return "budget"
+        if self._no_safe_real_at == told and not self._pending and not self._budget_left("sim"):
+            # Nothing will change the models any more: no trial runs, no simulation may be asked.
+            return "no safe real candidate and no simulation left"
         return None
 
     def _free(self) -> bool:
@@ -293,6 +298,7 @@ class OptimizerDaemon:
                 return
             except NoFeasiblePoint:
                 self._robot_waiting = "no real candidate is safe (fall model, safe set)"
+                self._no_safe_real_at = len(self.opt.told)
         if sim:
             self._submit(self.opt.ask(fidelity="sim"), "sim", free=not robot)
 
@@ -303,6 +309,7 @@ class OptimizerDaemon:
                              max_fall_probability=self.study.max_fall_probability)
         except NoFeasiblePoint:
             self._robot_waiting = "no real candidate is safe (fall model, safe set)"
+            self._no_safe_real_at = len(self.opt.told)
             return
         if s.fidelity == "real":
             self._submit(s, "real", free=True)

@@ -6,7 +6,9 @@
 - Killed mid-study and started again: it continues from the ledger; no trial is run twice; the counts add up.
 - The robot gate: where the simulations fall, no real trial is ever sent.
 - The sim budget leaves the robot its iterations; the entropy criterion does not stop the study before
-  `termination.min_real_trials` real trials.
+  `termination.min_real_trials` real trials; after the sim budget the criterion still sees the choice
+  between the fidelities.
+- No safe real point and no simulation left: the daemon stops and says why (it used to wait for ever).
 """
 from __future__ import annotations
 
@@ -176,3 +178,17 @@ def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
     real = [t for t in done if t.fidelity == "real"]
     assert system.result()["stopped_by"] == "entropy"
     assert 3 <= len(real) and len(done) < 40, (len(real), len(done))
+
+
+def test_a_study_with_no_safe_real_point_and_no_simulation_left_stops_and_says_why(system, tmp_path):
+    # Every simulation falls, so the fall model shuts the robot out everywhere; once the sims are spent
+    # nothing can change that, and the daemon must stop instead of waiting for ever.
+    study = _forrester_variant(
+        tmp_path, "nowhere", ('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.0, 1.0] }'),
+        ("max_fall_probability = 1.0", "max_fall_probability = 0.3"),
+        ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 8"))
+    system.start(sim_delay=0.2, real_delay=0.3)
+    _wait(system.optimize(study), 120, system.tmp / "daemon.log")
+    trials = system.trials()
+    assert system.result()["stopped_by"] == "no safe real candidate and no simulation left"
+    assert [t.fidelity for t in trials] == ["sim"] * 8 and all(t.fell for t in trials)
