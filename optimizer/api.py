@@ -50,16 +50,10 @@ class Suggestion:
     raw_gains: dict[str, float]
     candidates: dict[str, np.ndarray]
     entropy: float
+    choice: str  # the fidelity argmax ΔH_i/w_i chose
+    stop_value: float  # ΔH of the choice
     timings: dict[str, float] = field(default_factory=dict)
     decision: int = -1  # sequence number of this ask (history[i]["decision"]), for withdraw()
-    choice: str = ""  # the fidelity argmax ΔH_i/w_i chose; "" = `fidelity`
-    stop_value: float = math.nan  # ΔH of the choice; nan = `gain`
-
-    def __post_init__(self) -> None:
-        if not self.choice:
-            object.__setattr__(self, "choice", self.fidelity)
-        if math.isnan(self.stop_value):
-            object.__setattr__(self, "stop_value", self.gain)
 
 
 @dataclass

@@ -297,10 +297,14 @@ class OptimizerDaemon:
                 self._submit(s, s.fidelity, free=True)
                 return
             except NoFeasiblePoint:
-                self._robot_waiting = "no real candidate is safe (fall model, safe set)"
-                self._no_safe_real_at = len(self.opt.told)
+                self._no_safe_real()
         if sim:
             self._submit(self.opt.ask(fidelity="sim"), "sim", free=not robot)
+
+    def _no_safe_real(self) -> None:
+        """The robot's ask found no safe real point: it waits, and `stop_reason` may end the study."""
+        self._robot_waiting = "no real candidate is safe (fall model, safe set)"
+        self._no_safe_real_at = len(self.opt.told)
 
     def _offer_robot(self, sim_slot_free: bool) -> None:
         sim_ok = self._budget_left("sim")
@@ -308,8 +312,7 @@ class OptimizerDaemon:
             s = self.opt.ask(available=None if sim_ok else ("real",),
                              max_fall_probability=self.study.max_fall_probability)
         except NoFeasiblePoint:
-            self._robot_waiting = "no real candidate is safe (fall model, safe set)"
-            self._no_safe_real_at = len(self.opt.told)
+            self._no_safe_real()
             return
         if s.fidelity == "real":
             self._submit(s, "real", free=True)
