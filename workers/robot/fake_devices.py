@@ -239,6 +239,7 @@ class FakeBus:
         self.parser = p1.StreamParser(on_checksum_error=self._checksum_error)
         self._bad: list[int] = []
         self.requests = 0
+        self.goal_writes = 0  # SYNC_WRITEs that set goal positions
 
     def handle(self, data: bytes) -> list[tuple[float, bytes]]:
         replies: list[tuple[float, bytes]] = []
@@ -274,6 +275,8 @@ class FakeBus:
                 for device_id, values in data.items():
                     if device_id in devices:
                         devices[device_id].write(address, values)
+                if data and address <= reg.MX_GOAL_POSITION < address + len(next(iter(data.values()))):
+                    self.goal_writes += 1  # the host's command of this cycle (what the server ticks on)
                 return []
             if packet.code == p1.BULK_READ:
                 return self._bulk_read(packet)

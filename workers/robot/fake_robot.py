@@ -4,13 +4,21 @@
 XON/XOFF: every byte value passes) and PATH becomes a symlink to it, so the robot worker opens PATH as it
 would open /dev/ttyUSB0. One thread does everything, in real time: it answers the host's packets as they
 arrive, as late as the real bus would (the bytes' time at 1 Mbps plus each device's return delay: a
-cycle's bulk read takes ≈ 2.6 ms on the wire), and starts a physics step of the emulated robot every 10 ms
-on an absolute schedule, so that the physics never runs faster or slower than the wall clock. With the
-PyBullet body the step runs in a child process (`physics_process`) and its result is written into the
-control tables when it arrives, so replies never wait for the physics.
+cycle's bulk read takes ≈ 2.6 ms on the wire), and starts a 10 ms physics step of the emulated robot
+whenever the host has written its goals for the cycle. With the PyBullet body the step runs in a child
+process (`physics_process`) and its result is written into the control tables when it arrives, so
+replies never wait for the physics.
 
-The direct evaluation (`direct.py`) runs the same robot without this server: it has neither the wire
-time nor the phase between the worker's and the emulation's 10 ms clocks (0–10 ms of extra latency).
+Why the step follows the host's command and not a clock of its own: a real servo takes a goal when it
+arrives. An emulation that steps on its own 10 ms clock takes it 0–10 ms later, at its next tick, and
+in the phases where that tick falls between the host's read and its write (measured: the 3 ms of the
+bulk read's round trip, ≈ 30–45 % of walks) the robot answers a whole cycle later — 4 cycles of latency
+instead of the gap's 3, a robot that falls more often than the direct evaluation (`direct.py`), which
+ticks in step with the controller, says it does. Stepping on the command gives the real-time robot the
+direct path's timing in every phase, so the experiments' ground truth is the robot `simreal run` walks.
+The physics still keeps the wall clock: the host's goals come every 10 ms on its absolute schedule, and
+when they stop (no host, or one late cycle) the server steps on its own, after 1.5 periods while a host
+was writing in the last 0.1 s and every 10 ms on an absolute schedule otherwise.
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.
@@ -26,6 +34,10 @@ from dataclasses import dataclass, field
 
 from simreal.workers.gait.plant import CONTROL_DT
 from simreal.workers.robot.emulated import EmulatedRobot
+
+
+HOST_SILENT_S = 0.1  # no goals for this long: the host is gone, the robot keeps its own clock
+HOST_WAIT_S = 1.5 * CONTROL_DT  # how long a step waits for a writing host's goals before it goes alone
 
 
 @dataclass
@@ -92,17 +104,22 @@ class FakeRobotServer:
         robot = self.robot
         remote = hasattr(robot.backend, "submit")  # physics in another process: do not wait for it
         start = time.monotonic()
-        next_tick = start + CONTROL_DT
+        next_tick, last_tick, last_command = start + CONTROL_DT, start, -float("inf")
+        goal_writes = robot.bus.goal_writes
         while not self.stop.is_set():
             now = time.monotonic()
             if duration is not None and now - start >= duration:
                 break
             if now >= next_tick:
                 self._tick(remote)
-                next_tick += CONTROL_DT
-                if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
-                    self.stats.overruns += 1
-                    next_tick = time.monotonic() + CONTROL_DT
+                last_tick = now
+                if now - last_command < HOST_SILENT_S:
+                    next_tick = now + HOST_WAIT_S  # the host's next command steps the next period
+                else:
+                    next_tick += CONTROL_DT
+                    if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
+                        self.stats.overruns += 1
+                        next_tick = time.monotonic() + CONTROL_DT
                 continue
             fds = [self.master] + ([robot.backend.fileno()] if remote and robot.backend.outstanding else [])
             readable, _, _ = select.select(fds, [], [], max(0.0, next_tick - now))
@@ -118,6 +135,12 @@ class FakeRobotServer:
                     continue
                 if data:
                     self._answer(data)
+                if robot.bus.goal_writes != goal_writes:  # the host's goals for this cycle: step now
+                    goal_writes = robot.bus.goal_writes
+                    last_command = time.monotonic()
+                    # at most two periods in one: a command right after a clock tick (while the phase
+                    # locks, or after a late cycle) waits half a period
+                    next_tick = max(last_command, last_tick + CONTROL_DT / 2)
         return self.stats
 
     def _tick(self, remote: bool) -> None:
@@ -125,9 +148,11 @@ class FakeRobotServer:
         robot = self.robot
         if not remote:
             robot.tick()
-        elif robot.backend.outstanding is not None:
+        elif robot.backend.outstanding is not None and not robot.backend.ready():
             self.stats.overruns += 1  # the physics has not finished the last period: skip this one
         else:
+            if robot.backend.outstanding is not None:  # finished, not yet collected by the select loop
+                robot.complete(*robot.backend.result())
             request = robot.next_request()
             if request is not None:
                 robot.backend.submit(request)

@@ -55,6 +55,10 @@ class ProcessBackend:
     def fileno(self) -> int:
         return self.conn.fileno()
 
+    def ready(self) -> bool:
+        """Whether the submitted request's answer has arrived."""
+        return self.outstanding is not None and self.conn.poll()
+
     def result(self) -> tuple[tuple, BodyState]:
         request, self.outstanding = self.outstanding, None
         return request, self.conn.recv()

@@ -1,0 +1,73 @@
+"""The real-time fake robot has the direct path's latency: a goal written in cycle k is seen moving at the
+read of cycle k + 1, whatever the phase between the host's 10 ms clock and the fake robot's.
+
+Before the fake robot ticked in step with the host's commands, its own free-running 10 ms clock took the
+goal 0–10 ms late, so in the phases where its tick fell between the host's read and its write the robot
+answered a cycle later (measured: ≈ 45 % of walks, 4 cycles of latency instead of the gap's 3) and
+`simreal run`'s robot fell more often than `evaluate_direct`'s, the experiments' ground truth."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from simreal.workers.gait.plant import CONTROL_DT
+from simreal.workers.robot import registers as reg
+from simreal.workers.robot.driver import Cm730Driver
+
+SERVO = reg.servo_ids()[0]
+STEP_TICKS = 200  # the simple servo moves ≈ 28 % of a step per period: ≈ 56 ticks in the first
+
+
+def _sleep_until(t: float) -> None:
+    while (left := t - time.monotonic()) > 0:
+        time.sleep(left - 0.0005) if left > 0.001 else None
+
+
+def _lags(driver: Cm730Driver, base: float, steps: int = 3, lead: int = 8, gap: int = 16) -> list[int]:
+    """Cycles from the write of a goal step to the read that first sees the servo move, for `steps` steps
+    in one run of host cycles scheduled from `base` (every CONTROL_DT). Steps are `gap` cycles apart, so
+    that the servo has settled (to < 1 tick) before the next."""
+    first = driver.read_cycle()
+    goals = np.array([first.positions[s] for s in driver.servo_ids])
+    gains = np.full(len(goals), reg.MX_DEFAULT_P_GAIN)
+    i = driver.servo_ids.index(SERVO)
+    lags: list[int] = []
+    k, stepped_at, before, sign = 0, None, None, 1
+    while len(lags) < steps and k < lead + steps * (gap + 4) + 20:
+        _sleep_until(base + k * CONTROL_DT)
+        reading = driver.read_cycle()
+        position = reading.positions[SERVO]
+        if stepped_at is not None and sign * (position - before) >= 10:  # moving towards the new goal
+            lags.append(k - stepped_at)
+            stepped_at = None
+        if stepped_at is None and k >= lead + len(lags) * gap and len(lags) < steps:
+            # a still servo, then a step of its goal (the next lap steps back)
+            before, sign = position, 1 if len(lags) % 2 == 0 else -1
+            goals[i] = position + sign * STEP_TICKS
+            stepped_at = k
+        driver.write_cycle(goals, gains)
+        k += 1
+    return lags
+
+
+def test_a_goal_is_seen_one_cycle_later_in_every_phase(fake_robot_factory):
+    robot = fake_robot_factory("--backend", "simple")
+    driver = Cm730Driver.open(str(robot.link), timeout=0.005)
+    try:
+        driver.set_torque(True)
+        time.sleep(0.1)
+        lags: dict[float, list[int]] = {}
+        base = time.monotonic() + 0.05
+        for j in range(10):  # the host's phase against the fake robot's clock, in 1 ms steps
+            phase = j * CONTROL_DT / 10
+            start = base + j * 0.7 + phase  # whole periods apart, plus the phase
+            lags[phase] = _lags(driver, start)
+            _sleep_until(start + 0.65)
+    finally:
+        driver.close()
+    flat = [lag for v in lags.values() for lag in v]
+    assert len(flat) == 30, lags
+    # one late host cycle (this machine is loaded) may cost one sample; a phase-dependent delay costs ≈ 10
+    assert sum(lag == 1 for lag in flat) >= 28, lags
+    assert max(flat) <= 2, lags
