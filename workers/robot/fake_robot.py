@@ -17,8 +17,8 @@ instead of the gap's 3, a robot that falls more often than the direct evaluation
 ticks in step with the controller, says it does. Stepping on the command gives the real-time robot the
 direct path's timing in every phase, so the experiments' ground truth is the robot `simreal run` walks.
 The physics still keeps the wall clock: the host's goals come every 10 ms on its absolute schedule, and
-when they stop (no host, or one late cycle) the server steps on its own, after 1.5 periods while a host
-was writing in the last 0.1 s and every 10 ms on an absolute schedule otherwise.
+when they do not (no host, a late cycle, a slower host) the server steps on its own clock: 1.5 periods
+after a step on the host's goals, then every 10 ms until goals come again.
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.
@@ -36,14 +36,13 @@ from simreal.workers.gait.plant import CONTROL_DT
 from simreal.workers.robot.emulated import EmulatedRobot
 
 
-HOST_SILENT_S = 0.1  # no goals for this long: the host is gone, the robot keeps its own clock
-HOST_WAIT_S = 1.5 * CONTROL_DT  # how long a step waits for a writing host's goals before it goes alone
+HOST_WAIT_S = 1.5 * CONTROL_DT  # after a step on the host's goals, how long the next waits for the next goals
 
 
 @dataclass
 class ServerStats:
     ticks: int = 0
-    overruns: int = 0  # ticks that started more than one period late
+    overruns: int = 0  # periods skipped: ticks that started more than one period late
     requests: int = 0
     bytes_in: int = 0
     bytes_out: int = 0
@@ -104,7 +103,7 @@ class FakeRobotServer:
         robot = self.robot
         remote = hasattr(robot.backend, "submit")  # physics in another process: do not wait for it
         start = time.monotonic()
-        next_tick, last_tick, last_command = start + CONTROL_DT, start, -float("inf")
+        next_tick, last_tick, on_command = start + CONTROL_DT, start, False
         goal_writes = robot.bus.goal_writes
         while not self.stop.is_set():
             now = time.monotonic()
@@ -112,10 +111,13 @@ class FakeRobotServer:
                 break
             if now >= next_tick:
                 self._tick(remote)
+                if now - last_tick > HOST_WAIT_S + CONTROL_DT:  # the loop itself stalled: say so
+                    self.stats.overruns += round((now - last_tick) / CONTROL_DT) - 1
                 last_tick = now
-                if now - last_command < HOST_SILENT_S:
+                if on_command:
                     next_tick = now + HOST_WAIT_S  # the host's next command steps the next period
-                else:
+                    on_command = False
+                else:  # no command came: the robot's own clock, every period from here
                     next_tick += CONTROL_DT
                     if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
                         self.stats.overruns += 1
@@ -137,10 +139,9 @@ class FakeRobotServer:
                     self._answer(data)
                 if robot.bus.goal_writes != goal_writes:  # the host's goals for this cycle: step now
                     goal_writes = robot.bus.goal_writes
-                    last_command = time.monotonic()
                     # at most two periods in one: a command right after a clock tick (while the phase
                     # locks, or after a late cycle) waits half a period
-                    next_tick = max(last_command, last_tick + CONTROL_DT / 2)
+                    next_tick, on_command = max(time.monotonic(), last_tick + CONTROL_DT / 2), True
         return self.stats
 
     def _tick(self, remote: bool) -> None:
