@@ -3,7 +3,7 @@ read of cycle k + 1, whatever the phase between the host's 10 ms clock and the f
 
 Before the fake robot ticked in step with the host's commands, its own free-running 10 ms clock took the
 goal 0–10 ms late, so in the phases where its tick fell between the host's read and its write the robot
-answered a cycle later (measured: ≈ 45 % of walks, 4 cycles of latency instead of the gap's 3) and
+answered a cycle later (measured: 3 of 10 phases, 4 cycles of latency instead of the gap's 3) and
 `simreal run`'s robot fell more often than `evaluate_direct`'s, the experiments' ground truth."""
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ STEP_TICKS = 200  # the simple servo moves ≈ 28 % of a step per period: ≈ 56
 
 def _sleep_until(t: float) -> None:
     while (left := t - time.monotonic()) > 0:
-        time.sleep(left - 0.0005) if left > 0.001 else None
+        if left > 0.001:  # sleep most of it, spin the last half millisecond
+            time.sleep(left - 0.0005)
 
 
 def _present_goals(driver: Cm730Driver) -> np.ndarray:

@@ -42,7 +42,7 @@ HOST_WAIT_S = 1.5 * CONTROL_DT  # after a step on the host's goals, how long the
 @dataclass
 class ServerStats:
     ticks: int = 0
-    overruns: int = 0  # periods skipped: ticks that started more than one period late
+    overruns: int = 0  # physics periods skipped: the loop stalled, or the physics was not done
     requests: int = 0
     bytes_in: int = 0
     bytes_out: int = 0
@@ -111,7 +111,7 @@ class FakeRobotServer:
                 break
             if now >= next_tick:
                 self._tick(remote)
-                if now - last_tick > HOST_WAIT_S + CONTROL_DT:  # the loop itself stalled: say so
+                if now - last_tick > HOST_WAIT_S + CONTROL_DT:  # the loop stalled: the periods it skipped
                     self.stats.overruns += round((now - last_tick) / CONTROL_DT) - 1
                 last_tick = now
                 if on_command:
@@ -120,7 +120,6 @@ class FakeRobotServer:
                 else:  # no command came: the robot's own clock, every period from here
                     next_tick += CONTROL_DT
                     if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
-                        self.stats.overruns += 1
                         next_tick = time.monotonic() + CONTROL_DT
                 continue
             fds = [self.master] + ([robot.backend.fileno()] if remote and robot.backend.outstanding else [])
