@@ -148,6 +148,7 @@ class MultiFidelityEntropySearch:
         elif safe_starts:
             raise ValueError("safe_starts need safe_cost_limit (the J_safe of the safe set)")
         self.told: list[_Told] = []
+        self.refused: list[np.ndarray] = []  # real candidates the pre-trial check refused (original units)
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
         self._decisions = 0
@@ -221,6 +222,18 @@ class MultiFidelityEntropySearch:
         if self.hyperparameters == "fit" and len(self.told) % self.refit_every == 0:
             self.gp.set_kernel(fit_hyperparameters(self.gp, self.prior_kernel))
 
+    def tell_refused(self, x: Any) -> None:
+        """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic
+        simulation (workers/sim/safety_check.py), so the robot did not walk. The fall model takes it as a
+        fall of the real robot at x (δ = 1); the safe set keeps the ball of radius r/2 around it out;
+        the cost GP learns nothing (there was no walk). A pending real point at x is dropped."""
+        u = self._to_unit(x)
+        i = self._find_pending(u, "real")
+        if i is not None:
+            del self._pending[i]
+        self.refused.append(self._from_unit(u))
+        self._fall_dirty = True
+
     # ---- models -------------------------------------------------------------------------------
     def fall_probability(self, x: Any) -> np.ndarray:
         """P(fall) of real trials at points x (m, d) in original units, from the told `fell` flags."""
@@ -231,8 +244,14 @@ class MultiFidelityEntropySearch:
     def _fall_prob_unit(self, u: np.ndarray) -> np.ndarray:
         if self._fall_dirty:
             told = self.told
-            self._fall.fit(self.gp.x, np.array([FIDELITIES[t.fidelity] for t in told]),
-                           np.array([t.fell for t in told], bool))
+            x = self.gp.x.reshape(-1, self.dim)
+            d = np.array([FIDELITIES[t.fidelity] for t in told], float)
+            fell = np.array([t.fell for t in told], bool)
+            if self.refused:  # refused by the pre-trial check: a fall of the real robot as far as we know
+                x = np.vstack([x, self._refused_unit()])
+                d = np.concatenate([d, np.full(len(self.refused), FIDELITIES["real"], float)])
+                fell = np.concatenate([fell, np.ones(len(self.refused), bool)])
+            self._fall.fit(x, d, fell)
             self._fall_dirty = False
         return self._fall.probability(u, 1.0)
 
@@ -251,8 +270,8 @@ class MultiFidelityEntropySearch:
             checks.append(lambda u: self._fall_prob_unit(u) <= p_max)
         if self.safety is not None:
             told_post, safety = self.gp.posterior(), self.safety  # told data only: pending has no value
-            stood = self._stood()
-            checks.append(lambda u: safety.contains(told_post, u, stood))
+            stood, refused = self._stood(), self._refused_unit()
+            checks.append(lambda u: safety.contains(told_post, u, stood, refused))
         if not checks:
             return None
         return lambda u: np.logical_and.reduce([c(u) for c in checks])
@@ -261,6 +280,9 @@ class MultiFidelityEntropySearch:
         """The unit-cube points of the real trials that did not fall (the safe set's anchors besides S₀)."""
         return np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell]).reshape(
             -1, self.dim)
+
+    def _refused_unit(self) -> np.ndarray:
+        return np.array([self._to_unit(x) for x in self.refused]).reshape(-1, self.dim)
 
     def _gated_seeds(self, max_fall_probability: float | None) -> np.ndarray:
         """The safe starts S₀ that pass the fall gate. The gate applies to S₀ too, but S₀'s gains are
@@ -287,7 +309,10 @@ class MultiFidelityEntropySearch:
         return self.gp.posterior()
 
     def _rng(self, salt: int) -> np.random.Generator:
-        return np.random.default_rng([self.seed, len(self.told), len(self._pending), salt])
+        # a refusal changes no count of told or pending: without its own count the next ask would draw
+        # the same starts (absent while nothing was refused, so runs without refusals are unchanged)
+        extra = [len(self.refused)] if self.refused else []
+        return np.random.default_rng([self.seed, len(self.told), len(self._pending), salt, *extra])
 
     # ---- ask ----------------------------------------------------------------------------------
     def ask(self, fidelity: str | None = None, max_fall_probability: float | None = None,

@@ -54,6 +54,7 @@ from simreal.studies import Study
 log = logging.getLogger("simreal.optimizer.daemon")
 
 PENDING_STATES = ("queued", "running", "interrupted")
+MAX_REFUSALS_IN_A_ROW = 10  # real candidates refused by the safety check before the robot stands down
 
 
 def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
@@ -129,9 +130,16 @@ class OptimizerDaemon:
     _robot_waiting: str | None = field(init=False, default=None)
     _no_safe_real_at: int | None = field(init=False, default=None)  # told count when no real point was safe
     _interrupted: set[str] = field(init=False, default_factory=set)
+    check: Any = None  # the pre-trial SimSafetyCheck; None: from the study's [safety.check], if any
+    _refused: list[dict[str, Any]] = field(init=False, default_factory=list)
+    _refused_streak: tuple[int, int] = field(init=False, default=(0, 0))  # (told count, refusals since)
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
+        if self.check is None and self.study.safety_check is not None:
+            from simreal.workers.sim.safety_check import SimSafetyCheck
+
+            self.check = SimSafetyCheck.from_study(self.study)
         t = self.study.termination
         self.stopping = EntropyTermination(t.threshold, t.velocity, t.min_iterations, t.max_iterations,
                                            t.min_real_trials)
@@ -290,10 +298,14 @@ class OptimizerDaemon:
         alive = [w for w in workers if w.get("alive")]
         robot = any(w["fidelity"] == "real" for w in alive) and self._budget_left("real")
         sim = any(w["fidelity"] == "sim" for w in alive) and self._budget_left("sim")
+        if robot and self._check_gave_up():
+            robot = False
         if robot:
             try:
                 s = self.opt.ask(available=None if sim else ("real",),
                                  max_fall_probability=self.study.max_fall_probability)
+                if s.fidelity == "real" and not self._passes_check(s):
+                    return  # refused: the next tick asks again
                 self._submit(s, s.fidelity, free=True)
                 return
             except NoFeasiblePoint:
@@ -307,6 +319,8 @@ class OptimizerDaemon:
         self._no_safe_real_at = len(self.opt.told)
 
     def _offer_robot(self, sim_slot_free: bool) -> None:
+        if self._check_gave_up():
+            return
         sim_ok = self._budget_left("sim")
         try:
             s = self.opt.ask(available=None if sim_ok else ("real",),
@@ -315,13 +329,46 @@ class OptimizerDaemon:
             self._no_safe_real()
             return
         if s.fidelity == "real":
-            self._submit(s, "real", free=True)
+            if self._passes_check(s):
+                self._submit(s, "real", free=True)
         elif sim_slot_free:
             self._submit(s, "sim", free=True)  # the best use of the moment is a simulation, and a slot is free
             self._robot_waiting = "ΔH_real/w_real below the best sim's"
         else:
             self._withdraw(s)
             self._robot_waiting = "ΔH_real/w_real below the best sim's"
+
+    def _check_gave_up(self) -> bool:
+        """MAX_REFUSALS_IN_A_ROW real candidates refused since the last told trial: the robot waits as if no
+        real point were safe (`stop_reason` may end the study), until a result changes the models."""
+        told, n = self._refused_streak
+        if told == len(self.opt.told) and n >= MAX_REFUSALS_IN_A_ROW:
+            self._no_safe_real()
+            self._robot_waiting = f"the safety check refused the last {n} real candidates"
+            return True
+        return False
+
+    def _passes_check(self, s: Suggestion) -> bool:
+        """The pre-trial check (workers/sim/safety_check.py) of a real suggestion. Refused: withdrawn, told
+        to the optimizer as refused (its fall model and safe set learn it), kept in the result."""
+        if self.check is None:
+            return True
+        from simreal.workers.sim.worker import scenario_for_task
+
+        params = {name: float(v) for name, v in zip(self.study.param_names, s.x)}
+        seed = (self.seed * 1_000_003 + self._submitted + 7919 * (len(self._refused) + 1)) % 2**31
+        result = self.check.run(scenario_for_task(dict(self.study.task)), params, seed)
+        if result.passed:
+            log.info("safety check of %s: %s", params, result.describe())
+            return True
+        self.opt.withdraw(s)
+        self.opt.tell_refused(s.x)
+        told = len(self.opt.told)
+        self._refused_streak = (told, (self._refused_streak[1] if self._refused_streak[0] == told else 0) + 1)
+        self._refused.append({"params": params, "falls": result.falls, "walks": result.walks, "told": told})
+        self._robot_waiting = f"the safety check refused {params} ({result.falls} of {result.walks} walks fell)"
+        log.warning("real candidate %s %s", params, result.describe())
+        return False
 
     # ------------------------------------------------------------------ the loop
     def snapshot(self, stopped_by: str | None = None, workers: list | None = None) -> Snapshot:
@@ -428,5 +475,5 @@ class OptimizerDaemon:
             "study": self.study.name, "stopped_by": snap.stopped_by, "iterations": snap.told,
             "trials": snap.counts, "falls": snap.falls, "recommendation": snap.recommendation,
             "filtered_delta_h": snap.filtered, "threshold": snap.threshold, "elapsed_s": round(snap.elapsed_s, 3),
-            "seed": self.seed,
+            "seed": self.seed, "refused_by_check": list(self._refused),
         }

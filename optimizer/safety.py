@@ -36,6 +36,11 @@ from a handful of them. With the uniform
 starts alone 7 of MF-ES's 13 falls in 250 real trials (10 seeds) were there; with `sample_near` 1 of 5,
 and 4 at the cliff where the simulator's plateau begins (K_P ≈ 1, K_D ≈ 0.1), one step past a walk that
 stood.
+
+A candidate that the pre-trial check refused (it fell in the pessimistic simulation,
+workers/sim/safety_check.py) leaves S with a ball of radius r/2 around it: the acquisition's argmax
+barely moves when nothing but a fall label changed, and asking the same gains again would be refused
+again.
 """
 from __future__ import annotations
 
@@ -90,9 +95,11 @@ class SafeRealRegion:
         radius = self.step * rng.uniform(size=(n, 1)) ** (1.0 / d)
         return np.clip(centres + radius * direction, 0.0, 1.0)
 
-    def contains(self, post, u: np.ndarray, stood: np.ndarray | None = None) -> np.ndarray:
+    def contains(self, post, u: np.ndarray, stood: np.ndarray | None = None,
+                 refused: np.ndarray | None = None) -> np.ndarray:
         """Boolean mask: which points u (C, d) are in S without S₀ (bound and step); `stood`: the unit-cube
-        points of the real trials that did not fall (with S₀, the anchors of the step)."""
+        points of the real trials that did not fall (with S₀, the anchors of the step); `refused`: the
+        unit-cube points the pre-trial check refused (none within r/2 of them)."""
         u = np.atleast_2d(u)
         ok = self.upper_bound(post, u) <= self.max_cost
         if self.step is not None:
@@ -101,4 +108,7 @@ class SafeRealRegion:
                 return np.zeros(len(u), bool)
             near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
             ok &= near
+            if refused is not None and np.size(refused):
+                rf = np.atleast_2d(refused)
+                ok &= ((u[:, None, :] - rf[None, :, :]) ** 2).sum(-1).min(1) > (self.step / 2) ** 2
         return ok

@@ -213,6 +213,7 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
             "min_real_trials": study.termination.min_real_trials,
             "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
             "max_sim_trials": study.budget.max_sim_trials,
+            "check": None if study.safety_check is None else asdict(study.safety_check),
             "costs": {"sim": study.fidelities["sim"].cost, "real": study.fidelities["real"].cost},
             "source": f"studies/{cfg.scenario}.toml" + "".join(f" --set {o}" for o in cfg.overrides)}
 
@@ -246,6 +247,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
     """One method with one seed: its trials, its recommendation after each trial, its final gains."""
     from simreal.optimizer.api import NoFeasiblePoint
     from simreal.optimizer.baselines import GreedyRandomSearch
+    from simreal.optimizer.daemon import MAX_REFUSALS_IN_A_ROW  # the robot stands down after these, as there
     from simreal.workers.gait.scenarios import get_scenario
 
     method, cfg, prior, real_grid, seed = job
@@ -270,12 +272,19 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                       "x": [float(v) for v in x], "predicted": float(predicted), "j_real": float(j_real(x)[0])})
 
     budget = cfg.real_budget(len(names))
+    refused: list[dict] = []
     if method in ("mfes", "es_real"):
         w = prior["costs"]
         costs = dict(w) if method == "mfes" else {"real": w["real"]}
         opt = _optimizer(cfg, bounds, prior, seed, costs)
         real_limit = budget if method == "mfes" else cfg.es_real_trials
         max_sim = prior.get("max_sim_trials")  # the study's sim budget: then the robot's turn, as in the daemon
+        check = None
+        if method == "mfes" and prior.get("check"):  # the pre-trial check, as the daemon runs it
+            from simreal.workers.sim.safety_check import SimSafetyCheck
+
+            check = SimSafetyCheck(**prior["check"])
+        streak = 0  # real candidates refused in a row
         while True:
             n_real = sum(t["fidelity"] == "real" for t in trials)
             sim_left, which = next_fidelity(method, len(trials), n_real, max_sim, real_limit)
@@ -289,6 +298,9 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                 if stopped_by:
                     break
             try:
+                if streak >= MAX_REFUSALS_IN_A_ROW:
+                    streak = 0
+                    raise NoFeasiblePoint("the safety check refused every recent real candidate")
                 s = opt.ask(**which, max_fall_probability=prior["max_fall_probability"])
             except NoFeasiblePoint:
                 if method == "mfes" and not sim_left:
@@ -296,6 +308,17 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
                     break
                 # MF-ES simulates instead; real-only ES has nothing else: it asks without the fall gate
                 s = opt.ask(fidelity="sim") if method == "mfes" else opt.ask(fidelity="real")
+            if s.fidelity == "real" and check is not None:
+                params = dict(zip(names, map(float, s.x)))
+                res = check.run(scenario, params, rng_seed + len(trials) * 10 + 7919 * (len(refused) + 1))
+                if not res.passed:
+                    opt.withdraw(s)
+                    opt.tell_refused(s.x)
+                    refused.append({"x": [float(v) for v in s.x], "falls": res.falls, "walks": res.walks,
+                                    "trials": len(trials)})
+                    streak += 1
+                    continue
+            streak = 0
             r = evaluate(s.fidelity, s.x)
             opt.tell(s.x, s.fidelity, r["cost"], fell=r["fell"])
             x, m, _ = opt.recommend(prior["max_fall_probability"])
@@ -316,6 +339,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
             "real_trials": sum(t["fidelity"] == "real" for t in trials),
             "sim_trials": sum(t["fidelity"] == "sim" for t in trials),
             "real_falls": sum(t["fell"] for t in trials if t["fidelity"] == "real"),
+            "refused_by_check": refused,
             "sim_falls": sum(t["fell"] for t in trials if t["fidelity"] == "sim")}
 
 
@@ -398,7 +422,7 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
               "real_grid_argmin": real_grid["argmin"], "refined_optimum": refined,
               "evaluation": {k: v["summary"] | {"params": v["params"]} for k, v in evaluation.items() if k in sets},
               "runs": {f"{m}/{s}": {k: r.get(k) for k in ("real_trials", "sim_trials", "real_falls", "sim_falls",
-                                                          "stopped_by", "final")}
+                                                          "stopped_by", "final", "refused_by_check")}
                        for (m, s), r in sorted(runs.items())}}
     result["targets"] = targets(result, runs, len(scenario.names))
     _write_json(out / "experiment.json", result)

@@ -20,6 +20,9 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       max_real_cost = J_safe (off): real trials only where μ_real + β σ_real ≤ J_safe or
                       at safe_start = {NAME = value, ...} (gains known to walk); confidence = β (3);
                       step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood
+    [safety.check]    repeats = M (8), max_falls (0), sim = {SimConfig field = value, ...}: before a real
+                      trial its gains walk M times in a pessimistic simulation (what the robot has and the
+                      nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only)
     [schedule]        sim_slots_extra (0): trials queued beyond the live sim workers
 """
 from __future__ import annotations
@@ -78,6 +81,15 @@ class Budget:
 
 
 @dataclass(frozen=True)
+class SafetyCheck:
+    """[safety.check]: the pessimistic simulation a real candidate must pass (workers/sim/safety_check.py)."""
+
+    repeats: int = 8  # M walks
+    max_falls: int = 0  # refused if more of the M walks fall
+    sim: dict[str, Any] = field(default_factory=dict)  # SimConfig changes from the nominal simulator
+
+
+@dataclass(frozen=True)
 class Study:
     name: str
     task: dict[str, Any]
@@ -91,6 +103,7 @@ class Study:
     safe_confidence: float = 3.0  # β
     safe_start: dict[str, float] | None = None  # S₀: gains known to walk
     safe_step: float | None = None  # r: largest step from S₀ or a real trial that stood (unit cube)
+    safety_check: SafetyCheck | None = None  # the pre-trial check in a pessimistic simulation
     sim_slots_extra: int = 0
     description: str = ""
     source: str = ""  # the TOML text as read, stored with the run
@@ -275,7 +288,8 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     if termination.min_real_trials > reach:
         termination = dataclasses.replace(termination, min_real_trials=int(reach))
     safety = _table(data, "safety")
-    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step"}, "safety.")
+    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step", "check"},
+                "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
     if max_fall > 1:
         raise StudyError(f"safety.max_fall_probability must be in [0, 1], not {max_fall}")
@@ -290,16 +304,46 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         if safe_limit is None:
             raise StudyError("safety.step needs safety.max_real_cost (the safe set's J_safe)")
         safe_step = _number(safe_step, "safety.step", positive=True)
+    task = _parse_task(data)
+    check = _parse_safety_check(safety.get("check"), task)
     schedule = _table(data, "schedule")
     _check_keys(schedule, {"sim_slots_extra"}, "schedule.")
     extra = _number(schedule.get("sim_slots_extra", 0), "schedule.sim_slots_extra", nonneg=True, integer=True)
     description = data.get("description", "")
     if not isinstance(description, str):
         raise StudyError("description must be a string")
-    return Study(name=name, task=_parse_task(data), bounds=bounds,
+    return Study(name=name, task=task, bounds=bounds,
                  fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
                  max_fall_probability=max_fall, safe_cost_limit=safe_limit, safe_confidence=confidence,
-                 safe_start=safe_start, safe_step=safe_step, sim_slots_extra=extra, description=description, source=text)
+                 safe_start=safe_start, safe_step=safe_step, safety_check=check, sim_slots_extra=extra, description=description, source=text)
+
+
+def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:
+    """[safety.check]: repeats ≥ 1, 0 ≤ max_falls < repeats, sim = changes a SimConfig accepts; gait only."""
+    if table is None:
+        return None
+    if not isinstance(table, dict):
+        raise StudyError("[safety.check] must be a table")
+    if task.get("kind") != "gait":
+        raise StudyError("safety.check simulates walks: it needs task.kind = 'gait'")
+    _check_keys(table, {"repeats", "max_falls", "sim"}, "safety.check.")
+    repeats = int(_number(table.get("repeats", 8), "safety.check.repeats", positive=True, integer=True))
+    max_falls = int(_number(table.get("max_falls", 0), "safety.check.max_falls", nonneg=True, integer=True))
+    if max_falls >= repeats:
+        raise StudyError(f"safety.check.max_falls ({max_falls}) must be below safety.check.repeats ({repeats}): "
+                         "otherwise nothing is ever refused")
+    sim = table.get("sim", {})
+    if not isinstance(sim, dict):
+        raise StudyError("safety.check.sim must be a table {SimConfig field = value, ...}")
+    from simreal.workers.sim.pybullet_plant import SimConfig  # PyBullet is a dependency; imported on use
+
+    allowed = {f.name for f in dataclasses.fields(SimConfig)}
+    _check_keys(sim, allowed, "safety.check.sim.")
+    try:
+        SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in sim.items()})
+    except (TypeError, ValueError) as exc:
+        raise StudyError(f"safety.check.sim: {exc}") from None
+    return SafetyCheck(repeats, max_falls, dict(sim))
 
 
 def _parse_safe_start(table: Any, bounds: dict[str, tuple[float, float]], limit: float | None) -> dict | None:

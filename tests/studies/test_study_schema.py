@@ -123,3 +123,47 @@ def test_a_min_real_trials_floor_out_of_reach_is_capped_to_the_robots_budget():
     short = load_study("ankle2d", overrides={"termination.max_iterations": 8, "termination.min_iterations": 4})
     assert short.termination.min_real_trials == 8  # a short run: the floor is the whole run
     assert load_study("ankle2d").termination.min_real_trials == 12
+
+
+GAIT = """
+name = "g"
+[task]
+kind = "gait"
+scenario = "ankle2d"
+[parameters]
+"ankle_tilt.p" = [0.0, 1.5]
+"ankle_tilt.d" = [0.0, 0.3]
+"""
+
+
+@pytest.mark.parametrize(
+    "check, key",
+    [
+        ("repeats = 0", "safety.check.repeats"),
+        ("repeats = 4\nmax_falls = 4", "safety.check.max_falls"),
+        ("max_falls = -1", "safety.check.max_falls"),
+        ("colour = 1", "safety.check.colour"),
+        ("sim = { command_latency = 3 }", "safety.check.sim.command_latency"),
+        ("sim = { command_latency_cycles = -1 }", "safety.check.sim"),
+        ("sim = 3", "safety.check.sim"),
+    ],
+)
+def test_a_bad_safety_check_is_named(check, key):
+    with pytest.raises(StudyError, match=key.replace(".", r"\.")):
+        parse_study(GAIT + "[safety.check]\n" + check + "\n")
+
+
+def test_the_safety_check_needs_walks_to_simulate():
+    with pytest.raises(StudyError, match="task.kind = 'gait'"):
+        parse_study(BASE + "[safety.check]\nrepeats = 4\n")
+
+
+def test_the_shipped_gait_studies_check_real_candidates_with_the_robots_latency():
+    for name in ("ankle2d", "arm_ankle4d"):
+        check = load_study(name).safety_check
+        assert check is not None and check.repeats == 8 and check.max_falls == 0
+        assert check.sim == {"command_latency_cycles": 3}
+    study = parse_study(GAIT + "[safety.check]\nsim = { ground_tilt = [0.0, 0.05] }\n")
+    assert study.safety_check.sim == {"ground_tilt": [0.0, 0.05]} and study.safety_check.repeats == 8
+    assert parse_study(study.source) == study  # written back as TOML, it reads the same
+    assert parse_study(GAIT).safety_check is None

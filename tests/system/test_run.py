@@ -2,6 +2,8 @@
 
 - A short ankle2d run completes: broker, a sim worker, the fake robot with the robot worker, the
   optimizer; both fidelities are used; DIR holds the ledger, the study as run, the logs and result.json.
+- A safety check that refuses every real candidate (its simulation on a 0.3 rad slope): the robot never
+  walks, the run stops and says why, and result.json lists the refusals.
 - Ctrl-C stops every process the run started; the same command on the same DIR resumes the study and
   repeats no finished trial.
 """
@@ -73,6 +75,27 @@ def test_a_short_ankle2d_run_completes(tmp_path):
     assert "on_spot_s = 1.5" in (out / "study.toml").read_text()
     assert {"broker.log", "sim-1.log", "fake-robot.log", "robot.log"} <= {p.name for p in (out / "logs").iterdir()}
     assert not any(_alive(pid) for pid in _children(out)), "a process of the run outlived it"
+
+
+def test_a_check_that_refuses_every_candidate_keeps_the_robot_still(tmp_path):
+    out = tmp_path / "run"
+    proc = _run(out, free_port(), "--set", "safety.check.repeats=2",
+                "--set", "safety.check.sim={ ground_tilt = [0.0, 0.3] }")
+    try:
+        stdout, _ = proc.communicate(timeout=300)
+    finally:
+        _end(proc)
+    assert proc.returncode == 0, stdout[-3000:]
+    result = json.loads((out / "result.json").read_text())
+    assert result["stopped_by"] == "no safe real candidate and no simulation left", result
+    _, trials = read_ledger(str(out / "ledger.sqlite"))
+    assert not [t for t in trials if t.fidelity == "real"], "a refused candidate reached the robot"
+    assert sum(t.state == "done" and t.fidelity == "sim" for t in trials) == 4
+    refused = result["refused_by_check"]
+    assert refused and all(r["falls"] > 0 and r["walks"] == 2 for r in refused)
+    assert len(refused) <= 10  # then the robot stands down (MAX_REFUSALS_IN_A_ROW)
+    assert "refused: 2 of 2 walks fell in the pessimistic simulation" in (out / "run.log").read_text()
+    assert "ground_tilt" in (out / "study.toml").read_text()
 
 
 def test_ctrl_c_stops_everything_and_the_run_resumes(tmp_path):
