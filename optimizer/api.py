@@ -224,9 +224,11 @@ class MultiFidelityEntropySearch:
 
     def tell_refused(self, x: Any) -> None:
         """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic
-        simulation (workers/sim/safety_check.py), so the robot did not walk. The fall model takes it as a
-        fall of the real robot at x (δ = 1); the safe set keeps the ball of radius r/2 around it out;
-        the cost GP learns nothing (there was no walk). A pending real point at x is dropped."""
+        simulation (workers/sim/safety_check.py), so the robot did not walk. The fall model takes it as
+        what it is, a simulation that fell at x (δ = 0: it raises the robot's P(fall) through k_sim, less
+        than a fall of the robot itself would, so that one refusal near the optimum does not shut the
+        optimum out); the safe set keeps the ball of radius r/2 around x out; the cost GP learns nothing
+        (there was no walk). A pending real point at x is dropped."""
         u = self._to_unit(x)
         i = self._find_pending(u, "real")
         if i is not None:
@@ -247,9 +249,9 @@ class MultiFidelityEntropySearch:
             x = self.gp.x.reshape(-1, self.dim)
             d = np.array([FIDELITIES[t.fidelity] for t in told], float)
             fell = np.array([t.fell for t in told], bool)
-            if self.refused:  # refused by the pre-trial check: a fall of the real robot as far as we know
+            if self.refused:  # refused by the pre-trial check: a fall of its (pessimistic) simulation
                 x = np.vstack([x, self._refused_unit()])
-                d = np.concatenate([d, np.full(len(self.refused), FIDELITIES["real"], float)])
+                d = np.concatenate([d, np.full(len(self.refused), FIDELITIES["sim"], float)])
                 fell = np.concatenate([fell, np.ones(len(self.refused), bool)])
             self._fall.fit(x, d, fell)
             self._fall_dirty = False

@@ -20,7 +20,12 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    iterations left are the robot's: with parallel simulations and one slow robot the sims would
    otherwise take nearly all of `max_iterations` (ankle2d: 143 of 150 before the cap, 125 + 25 with it).
    The choice between the fidelities is still made (`ask(available=("real",))`) and is what the stopping
-   rule sees;
+   rule sees. With the study's `[safety.check]`, a real suggestion first walks M times in the pessimistic
+   simulation (workers/sim/safety_check.py, here in the daemon's process, ≈ 0.5 s a walk); refused, it is
+   withdrawn and told as refused (`tell_refused`), and the next tick asks again — after
+   MAX_REFUSALS_IN_A_ROW refusals with no result in between the robot waits as if no real point were safe.
+   Refusals are kept in result.json, not in the ledger (no trial ran): a restarted daemon does not know
+   them and checks whatever it asks again (with other seeds: a refused point may pass a second check);
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 

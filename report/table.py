@@ -21,6 +21,9 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
         rows.append((f"{fid} trials done", str(per.get("done", 0)) + (f" ({states})" if states else "")))
     for fid in ("sim", "real"):
         rows.append((f"falls in {fid} trials", str(falls.get(fid, 0))))
+    refused = run.result.get("refused_by_check")
+    if refused is not None:  # kept by the daemon only (result.json), as the robot never walked them
+        rows.append(("real candidates refused by the safety check", str(len(refused))))
     n_sim, n_real = counts.get("sim", {}).get("done", 0), counts.get("real", {}).get("done", 0)
     if n_real:
         rows.append(("sim trials per real trial", f"{n_sim / n_real:.1f}"))

@@ -1,5 +1,5 @@
-"""A real candidate refused by the pre-trial safety check (`tell_refused`): the fall model learns a fall of the
-real robot there, the safe set keeps a ball of r/2 around it out, the cost GP learns nothing, and the next ask
+"""A real candidate refused by the pre-trial safety check (`tell_refused`): the fall model learns a fall of a
+simulation there (less than a fall of the robot), the safe set keeps a ball of r/2 around it out, the cost GP learns nothing, and the next ask
 is somewhere else."""
 import numpy as np
 import pytest
@@ -31,7 +31,11 @@ def test_a_refused_candidate_is_not_asked_again_and_raises_the_fall_probability_
     opt.tell_refused(s.x)
     assert len(opt.gp.x) == n_gp == 14 and len(opt.told) == 14  # no walk: the cost model learns nothing
     assert len(opt.pending) == pending - 1
-    assert opt.fall_probability([[x]])[0] > max(0.2, before + 0.1)
+    after = opt.fall_probability([[x]])[0]
+    assert after > before + 0.03
+    robot_fell = _opt()  # the same told trials and a fall of the robot itself at x
+    robot_fell.tell(s.x, "real", 100.0, fell=True)
+    assert after < robot_fell.fall_probability([[x]])[0]
     assert opt.refused and opt.refused[0][0] == pytest.approx(x)
     # the safe set keeps the ball of r/2 = 0.075 around it out; beyond it the set is as before
     post = opt.gp.posterior()

@@ -123,6 +123,9 @@ def _assert_counts_match(report: str, run_dir: Path) -> None:
         assert table[f"{fid} trials done"].split()[0] == str(counts["done"][fid])
         assert table[f"falls in {fid} trials"] == str(counts["falls"][fid])
     assert table["iterations (results told)"] == str(counts["done"]["sim"] + counts["done"]["real"])
+    result = json.loads((run_dir / "result.json").read_text()) if (run_dir / "result.json").exists() else {}
+    if "refused_by_check" in result:
+        assert table["real candidates refused by the safety check"] == str(len(result["refused_by_check"]))
 
 
 def _assert_timing_matches(report: str, run_dir: Path) -> None:
