@@ -106,6 +106,7 @@ class MultiFidelityEntropySearch:
         safe_confidence: float = 3.0,
         safe_starts: list[Any] | None = None,
         safe_step: float | None = None,
+        refused_fall_evidence: bool = True,
     ):
         b = np.asarray(bounds, dtype=float)
         if b.ndim != 2 or b.shape[1] != 2 or len(b) == 0:
@@ -149,6 +150,7 @@ class MultiFidelityEntropySearch:
             raise ValueError("safe_starts need safe_cost_limit (the J_safe of the safe set)")
         self.told: list[_Told] = []
         self.refused: list[np.ndarray] = []  # real candidates the pre-trial check refused (original units)
+        self.refused_fall_evidence = bool(refused_fall_evidence)  # tell_refused: also a sim fall label
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
         self._decisions = 0
@@ -224,17 +226,17 @@ class MultiFidelityEntropySearch:
 
     def tell_refused(self, x: Any) -> None:
         """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic
-        simulation (workers/sim/safety_check.py), so the robot did not walk. The fall model takes it as
-        what it is, a simulation that fell at x (δ = 0: it raises the robot's P(fall) through k_sim, less
-        than a fall of the robot itself would, so that one refusal near the optimum does not shut the
-        optimum out); the safe set keeps the ball of radius r/2 around x out; the cost GP learns nothing
-        (there was no walk). A pending real point at x is dropped."""
+        simulation (workers/sim/safety_check.py), so the robot did not walk. The safe set keeps the ball of
+        radius r/2 around x out; the cost GP learns nothing (there was no walk). With
+        `refused_fall_evidence` the fall model also takes it as what it is, a simulation that fell at x
+        (δ = 0: it raises the robot's P(fall) through k_sim, less than a fall of the robot itself would).
+        A pending real point at x is dropped."""
         u = self._to_unit(x)
         i = self._find_pending(u, "real")
         if i is not None:
             del self._pending[i]
         self.refused.append(self._from_unit(u))
-        self._fall_dirty = True
+        self._fall_dirty = self._fall_dirty or self.refused_fall_evidence
 
     # ---- models -------------------------------------------------------------------------------
     def fall_probability(self, x: Any) -> np.ndarray:
@@ -249,7 +251,7 @@ class MultiFidelityEntropySearch:
             x = self.gp.x.reshape(-1, self.dim)
             d = np.array([FIDELITIES[t.fidelity] for t in told], float)
             fell = np.array([t.fell for t in told], bool)
-            if self.refused:  # refused by the pre-trial check: a fall of its (pessimistic) simulation
+            if self.refused and self.refused_fall_evidence:  # a fall of the check's (pessimistic) simulation
                 x = np.vstack([x, self._refused_unit()])
                 d = np.concatenate([d, np.full(len(self.refused), FIDELITIES["sim"], float)])
                 fell = np.concatenate([fell, np.ones(len(self.refused), bool)])

@@ -79,8 +79,11 @@ def safety_options(study: Study) -> dict[str, Any]:
     if study.safe_cost_limit is None:
         return {}
     starts = [[study.safe_start[n] for n in study.param_names]] if study.safe_start else []
-    return {"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
-            "safe_starts": starts, "safe_step": study.safe_step}
+    out = {"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
+           "safe_starts": starts, "safe_step": study.safe_step}
+    if study.safety_check is not None:
+        out["refused_fall_evidence"] = study.safety_check.fall_evidence
+    return out
 
 
 @dataclass

@@ -283,7 +283,8 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
         if method == "mfes" and prior.get("check"):  # the pre-trial check, as the daemon runs it
             from simreal.workers.sim.safety_check import SimSafetyCheck
 
-            check = SimSafetyCheck(**prior["check"])
+            c = prior["check"]
+            check = SimSafetyCheck(c["repeats"], c["max_falls"], c["sim"])
         streak = 0  # real candidates refused in a row
         while True:
             n_real = sum(t["fidelity"] == "real" for t in trials)

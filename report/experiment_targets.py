@@ -98,6 +98,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
                   "real_trials_within_budget", "at_most_half_of_es", "spent_at_most_half_of_es"):
             out[f"seeds_{k}"] = f"{sum(bool(r.get(k)) for r in per_seed)}/{len(per_seed)}"
         out["mfes_real_falls"] = int(sum(r["real_falls"] for r in per_seed))
+        refused = [len(r.get("refused_by_check") or []) for (m, _), r in runs.items() if m == "mfes"]
+        out["mfes_refused_by_check"] = int(sum(refused))  # real candidates the pre-trial check kept off the robot
     return out
 
 

@@ -22,7 +22,8 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood
     [safety.check]    repeats = M (8), max_falls (0), sim = {SimConfig field = value, ...}: before a real
                       trial its gains walk M times in a pessimistic simulation (what the robot has and the
-                      nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only)
+                      nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only);
+                      fall_evidence (true): a refusal is also a simulated fall for the fall model
     [schedule]        sim_slots_extra (0): trials queued beyond the live sim workers
 """
 from __future__ import annotations
@@ -87,6 +88,7 @@ class SafetyCheck:
     repeats: int = 8  # M walks
     max_falls: int = 0  # refused if more of the M walks fall
     sim: dict[str, Any] = field(default_factory=dict)  # SimConfig changes from the nominal simulator
+    fall_evidence: bool = True  # a refusal is also a sim fall for the fall model (else: only kept out)
 
 
 @dataclass(frozen=True)
@@ -326,7 +328,7 @@ def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:
         raise StudyError("[safety.check] must be a table")
     if task.get("kind") != "gait":
         raise StudyError("safety.check simulates walks: it needs task.kind = 'gait'")
-    _check_keys(table, {"repeats", "max_falls", "sim"}, "safety.check.")
+    _check_keys(table, {"repeats", "max_falls", "sim", "fall_evidence"}, "safety.check.")
     repeats = int(_number(table.get("repeats", 8), "safety.check.repeats", positive=True, integer=True))
     max_falls = int(_number(table.get("max_falls", 0), "safety.check.max_falls", nonneg=True, integer=True))
     if max_falls >= repeats:
@@ -343,7 +345,10 @@ def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:
         SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in sim.items()})
     except (TypeError, ValueError) as exc:
         raise StudyError(f"safety.check.sim: {exc}") from None
-    return SafetyCheck(repeats, max_falls, dict(sim))
+    evidence = table.get("fall_evidence", True)
+    if not isinstance(evidence, bool):
+        raise StudyError(f"safety.check.fall_evidence must be true or false, not {evidence!r}")
+    return SafetyCheck(repeats, max_falls, dict(sim), evidence)
 
 
 def _parse_safe_start(table: Any, bounds: dict[str, tuple[float, float]], limit: float | None) -> dict | None:

@@ -10,9 +10,9 @@ MODEL = dict(lengthscale_fraction=0.25, sigma_sim=20.0, sigma_error=15.0, mean_s
              noise_sim=0.5, noise_error=1.0, n_starts=64, n_representers=30, n_innovations=50)
 
 
-def _opt():
+def _opt(**kw):
     opt = MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}, 0, safe_cost_limit=45.0,
-                                     safe_confidence=2.0, safe_starts=[[0.35]], safe_step=0.15, **MODEL)
+                                     safe_confidence=2.0, safe_starts=[[0.35]], safe_step=0.15, **MODEL, **kw)
     for x in np.linspace(0.0, 1.0, 12):
         opt.tell([x], "sim", 20.0 + 60.0 * (x - 0.8) ** 2)
     opt.tell([0.35], "real", 30.0)
@@ -43,6 +43,22 @@ def test_a_refused_candidate_is_not_asked_again_and_raises_the_fall_probability_
     assert not inside.any()
     nxt = opt.ask(fidelity="real", max_fall_probability=0.2)
     assert abs(float(nxt.x[0]) - x) > 0.075
+
+
+def test_without_fall_evidence_a_refusal_only_keeps_its_ball_out():
+    opt, plain = _opt(refused_fall_evidence=False), _opt()
+    s = opt.ask(fidelity="real", max_fall_probability=0.2)
+    x = float(s.x[0])
+    before = opt.fall_probability([[0.0], [x], [1.0]])
+    opt.withdraw(s)
+    opt.tell_refused(s.x)
+    assert opt.fall_probability([[0.0], [x], [1.0]]) == pytest.approx(before)
+    assert not opt.safety.contains(opt.gp.posterior(), np.array([[x + 0.07]]), opt._stood(), opt._refused_unit())[0]
+    assert abs(float(opt.ask(fidelity="real", max_fall_probability=0.2).x[0]) - x) > 0.075
+    plain_s = plain.ask(fidelity="real", max_fall_probability=0.2)
+    plain.withdraw(plain_s)
+    plain.tell_refused(plain_s.x)
+    assert plain.fall_probability([[x]])[0] > before[1]  # the default also tells the fall model
 
 
 def test_refusing_every_candidate_leaves_no_safe_real_point():

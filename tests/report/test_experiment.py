@@ -52,7 +52,8 @@ def test_targets_verdicts_follow_the_walks() -> None:
     trace_mfes = [{"real": 3, "j_real": 24.0}, {"real": 8, "j_real": 21.0}]
     trace_es = [{"real": k, "j_real": 30.0 - k * 0.4} for k in range(1, 31)]  # reaches 21.42 at k = 22
     runs = {("mfes", 0): {"real_trials": 8, "sim_trials": 40, "real_falls": 0, "sim_falls": 3, "trace": trace_mfes},
-            ("mfes", 1): {"real_trials": 12, "sim_trials": 30, "real_falls": 1, "sim_falls": 0, "trace": trace_mfes},
+            ("mfes", 1): {"real_trials": 12, "sim_trials": 30, "real_falls": 1, "sim_falls": 0, "trace": trace_mfes,
+                          "refused_by_check": [{"x": [0.9, 0.1], "falls": 2, "walks": 8, "trials": 40}] * 3},
             ("es_real", 0): {"real_trials": 30, "trace": trace_es},
             # seed 2: MF-ES got to its final level after 4 of its 25 real trials; ES never did in 30
             ("mfes", 2): {"real_trials": 25, "sim_trials": 100, "real_falls": 0, "sim_falls": 0,
@@ -77,6 +78,7 @@ def test_targets_verdicts_follow_the_walks() -> None:
     assert out["most_possible_over_expert_pct"] == pytest.approx(20.0)
     assert out["sim_optimal_over_optimum_pct"] == pytest.approx(15.0) and out["gap_matters"]
     assert out["random_search_falls"] == {"random/0": 2} and out["mfes_real_falls"] == 1
+    assert out["mfes_refused_by_check"] == 3  # seed 1's; the runs without a check have no list
     assert out["real_falls_by_method"] == {
         "mfes": {"falls": 1, "real_trials": 45, "seeds": 3, "seeds_without_a_fall": 2},
         "random": {"falls": 2, "real_trials": 0, "seeds": 1, "seeds_without_a_fall": 0}}  # es_real: no counts

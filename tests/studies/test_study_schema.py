@@ -146,6 +146,7 @@ scenario = "ankle2d"
         ("sim = { command_latency = 3 }", "safety.check.sim.command_latency"),
         ("sim = { command_latency_cycles = -1 }", "safety.check.sim"),
         ("sim = 3", "safety.check.sim"),
+        ("fall_evidence = 1", "safety.check.fall_evidence"),
     ],
 )
 def test_a_bad_safety_check_is_named(check, key):
@@ -167,3 +168,7 @@ def test_the_shipped_gait_studies_check_real_candidates_with_the_robots_latency(
     assert study.safety_check.sim == {"ground_tilt": [0.0, 0.05]} and study.safety_check.repeats == 8
     assert parse_study(study.source) == study  # written back as TOML, it reads the same
     assert parse_study(GAIT).safety_check is None
+    from simreal.optimizer.daemon import make_optimizer
+
+    off = parse_study(GAIT + "[safety]\nmax_real_cost = 50\nstep = 0.1\n[safety.check]\nfall_evidence = false\n")
+    assert off.safety_check.fall_evidence is False and make_optimizer(off, 0).refused_fall_evidence is False

@@ -68,7 +68,7 @@ class SimSafetyCheck:
     @classmethod
     def from_study(cls, study) -> "SimSafetyCheck | None":
         c = study.safety_check
-        return None if c is None else cls(c.repeats, c.max_falls, c.sim)
+        return None if c is None else cls(c.repeats, c.max_falls, c.sim)  # fall_evidence: the optimizer's
 
     def run(self, scenario: Scenario | str, params: dict[str, float], seed: int) -> CheckResult:
         r = self.runner.run(scenario, params, repeats=self.repeats, seed=int(seed), sim_config=self.sim_config)
