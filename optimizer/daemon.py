@@ -148,6 +148,11 @@ class OptimizerDaemon:
             from simreal.workers.sim.safety_check import SimSafetyCheck
 
             self.check = SimSafetyCheck.from_study(self.study)
+        self._check_task: Any = dict(self.study.task)  # what the check walks: the study's scenario
+        if self.check is not None and self.study.task.get("kind") == "gait":
+            from simreal.workers.sim.worker import scenario_for_task
+
+            self._check_task = scenario_for_task(self._check_task)
         t = self.study.termination
         self.stopping = EntropyTermination(t.threshold, t.velocity, t.min_iterations, t.max_iterations,
                                            t.min_real_trials)
@@ -361,11 +366,9 @@ class OptimizerDaemon:
         to the optimizer as refused (its fall model and safe set learn it), kept in the result."""
         if self.check is None:
             return True
-        from simreal.workers.sim.worker import scenario_for_task
-
         params = {name: float(v) for name, v in zip(self.study.param_names, s.x)}
         seed = (self.seed * 1_000_003 + self._submitted + 7919 * (len(self._refused) + 1)) % 2**31
-        result = self.check.run(scenario_for_task(dict(self.study.task)), params, seed)
+        result = self.check.run(self._check_task, params, seed)
         if result.passed:
             log.info("safety check of %s: %s", params, result.describe())
             return True

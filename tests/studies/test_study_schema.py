@@ -159,11 +159,12 @@ def test_the_safety_check_needs_walks_to_simulate():
         parse_study(BASE + "[safety.check]\nrepeats = 4\n")
 
 
-def test_the_shipped_gait_studies_check_real_candidates_with_the_robots_latency():
+def test_the_safety_check_is_off_in_the_shipped_studies_and_one_override_turns_it_on():
     for name in ("ankle2d", "arm_ankle4d"):
-        check = load_study(name).safety_check
-        assert check is not None and check.repeats == 8 and check.max_falls == 0
-        assert check.sim == {"command_latency_cycles": 3}
+        assert load_study(name).safety_check is None  # measured: it did not help here (README)
+        check = load_study(name, {"safety.check.sim": {"command_latency_cycles": 3}}).safety_check
+        assert (check.repeats, check.max_falls, check.sim, check.fall_evidence) == (
+            8, 0, {"command_latency_cycles": 3}, True)
     study = parse_study(GAIT + "[safety.check]\nsim = { ground_tilt = [0.0, 0.05] }\n")
     assert study.safety_check.sim == {"ground_tilt": [0.0, 0.05]} and study.safety_check.repeats == 8
     assert parse_study(study.source) == study  # written back as TOML, it reads the same

@@ -9,6 +9,8 @@
   `termination.min_real_trials` real trials; after the sim budget the criterion still sees the choice
   between the fidelities.
 - No safe real point and no simulation left: the daemon stops and says why (it used to wait for ever).
+- A pre-trial safety check that refuses every real candidate: the robot never walks; after
+  MAX_REFUSALS_IN_A_ROW refusals with no result in between it stands down, and the study ends.
 """
 from __future__ import annotations
 
@@ -25,6 +27,9 @@ from simreal.broker.client import Client
 from simreal.broker.ledger import read_ledger
 from simreal.broker.processes import endpoint, free_port, spawn, start_broker, start_function_worker, stop, wait_workers
 from simreal.cli.utilization import sim_idle_fraction_while_robot_busy
+from simreal.optimizer.daemon import MAX_REFUSALS_IN_A_ROW, OptimizerDaemon
+from simreal.studies import load_study
+from simreal.workers.sim.safety_check import CheckResult
 
 FORRESTER_X_OPT = 0.757249
 pytestmark = pytest.mark.slow
@@ -192,3 +197,34 @@ def test_a_study_with_no_safe_real_point_and_no_simulation_left_stops_and_says_w
     trials = system.trials()
     assert system.result()["stopped_by"] == "no safe real candidate and no simulation left"
     assert [t.fidelity for t in trials] == ["sim"] * 8 and all(t.fell for t in trials)
+
+
+class _RefuseAll:
+    """A pre-trial check that refuses every candidate: the daemon's handling of refusals is the subject
+    here (the check's own simulation is tested in tests/sim/test_safety_check.py)."""
+
+    def __init__(self) -> None:
+        self.asked: list[dict] = []
+
+    def run(self, task, params: dict, seed: int) -> CheckResult:
+        self.asked.append(params)
+        return CheckResult(walks=2, falls=2, max_falls=0, costs=(1.0, 1.0), wall_seconds=0.0)
+
+
+def test_a_robot_whose_every_candidate_is_refused_never_walks_and_the_study_ends(system, tmp_path):
+    study = load_study(_forrester_variant(tmp_path, "refuse",
+                                          ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 8")))
+    system.start(sim_delay=0.2, real_delay=0.3)
+    check, deadline = _RefuseAll(), time.monotonic() + 120
+    with Client(system.endpoint, timeout=20.0) as client:
+        daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out", check=check)
+        result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
+    assert result["stopped_by"] == "no safe real candidate and no simulation left", result
+    trials = system.trials()
+    assert [t.fidelity for t in trials] == ["sim"] * 8, "a refused candidate reached the robot"
+    refused = result["refused_by_check"]
+    assert len(refused) == len(check.asked) >= MAX_REFUSALS_IN_A_ROW
+    # the last streak came after every simulation was told: ten refusals, then the robot stood down
+    assert [r["told"] for r in refused[-MAX_REFUSALS_IN_A_ROW:]] == [8] * MAX_REFUSALS_IN_A_ROW
+    assert sum(r["told"] == 8 for r in refused) == MAX_REFUSALS_IN_A_ROW
+    assert json.loads((tmp_path / "out" / "result.json").read_text())["refused_by_check"] == refused

@@ -22,6 +22,11 @@ fields); with more than `max_falls` falls the robot does not walk: the optimizer
 was refused (`MultiFidelityEntropySearch.tell_refused`) and asks again. The check costs M simulated walks
 (≈ 0.5 s each) per real trial and a false refusal (a safe point refused) costs only that point; a
 fall costs the robot. Walks are seeded from the trial's seed, so a check is reproducible.
+
+Measured, it did not help on ankle2d (10 seeds; README, "Safety of the robot"): it kept the robot off the
+cliff and the low-D gains, and the robot's trials went to larger D gains, where the latency simulation
+does not fall and the robot falls now and then — 4 falls in 148–162 real trials instead of 2 in 140. The
+shipped studies leave it off.
 """
 from __future__ import annotations
 
