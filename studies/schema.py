@@ -338,11 +338,11 @@ def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:
     if not isinstance(sim, dict):
         raise StudyError("safety.check.sim must be a table {SimConfig field = value, ...}")
     from simreal.workers.sim.pybullet_plant import SimConfig  # PyBullet is a dependency; imported on use
+    from simreal.workers.sim.safety_check import pessimistic_config
 
-    allowed = {f.name for f in dataclasses.fields(SimConfig)}
-    _check_keys(sim, allowed, "safety.check.sim.")
+    _check_keys(sim, {f.name for f in dataclasses.fields(SimConfig)}, "safety.check.sim.")
     try:
-        SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in sim.items()})
+        pessimistic_config(sim)
     except (TypeError, ValueError) as exc:
         raise StudyError(f"safety.check.sim: {exc}") from None
     evidence = table.get("fall_evidence", True)

@@ -55,19 +55,25 @@ class CheckResult:
         return f"{verdict}: {self.falls} of {self.walks} walks fell in the pessimistic simulation"
 
 
+def pessimistic_config(changes: dict[str, Any] | None):
+    """The SimConfig with the study's changes (TOML lists become the tuples SimConfig holds); TypeError for
+    an unknown field, ValueError for a bad value."""
+    from simreal.workers.sim.pybullet_plant import SimConfig
+
+    return SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in (changes or {}).items()})
+
+
 class SimSafetyCheck:
     """Runs the check; `runner` is a SimTrialRunner (one process: its walks take a core for ≈ M · 0.5 s)."""
 
     def __init__(self, repeats: int = 8, max_falls: int = 0, sim: dict[str, Any] | None = None,
                  runner=None) -> None:
-        from simreal.workers.sim.pybullet_plant import SimConfig
         from simreal.workers.sim.trial import SimTrialRunner
 
         if repeats < 1 or not 0 <= max_falls < repeats:
             raise ValueError(f"need repeats ≥ 1 and 0 ≤ max_falls < repeats, got {repeats}, {max_falls}")
         self.repeats, self.max_falls = int(repeats), int(max_falls)
-        changes = {k: tuple(v) if isinstance(v, list) else v for k, v in (sim or {}).items()}
-        self.sim_config = SimConfig(**changes)
+        self.sim_config = pessimistic_config(sim)
         self.runner = runner or SimTrialRunner(1)
 
     @classmethod
