@@ -106,6 +106,7 @@ class MultiFidelityEntropySearch:
         safe_confidence: float = 3.0,
         safe_starts: list[Any] | None = None,
         safe_step: float | None = None,
+        safe_anchor_margin: float | None = None,
         refused_fall_evidence: bool = True,
     ):
         b = np.asarray(bounds, dtype=float)
@@ -145,7 +146,8 @@ class MultiFidelityEntropySearch:
         if safe_cost_limit is not None:
             seeds = np.array([self._to_unit(x, "safe start") for x in (safe_starts or [])]).reshape(-1, self.dim)
             self.safety = SafeRealRegion(float(safe_cost_limit), float(safe_confidence), seeds,
-                                         None if safe_step is None else float(safe_step))
+                                         None if safe_step is None else float(safe_step),
+                                         None if safe_anchor_margin is None else float(safe_anchor_margin))
         elif safe_starts:
             raise ValueError("safe_starts need safe_cost_limit (the J_safe of the safe set)")
         self.told: list[_Told] = []
@@ -274,7 +276,7 @@ class MultiFidelityEntropySearch:
             checks.append(lambda u: self._fall_prob_unit(u) <= p_max)
         if self.safety is not None:
             told_post, safety = self.gp.posterior(), self.safety  # told data only: pending has no value
-            stood, refused = self._stood(), self._refused_unit()
+            stood, refused = self._growth_points(), self._refused_unit()
             checks.append(lambda u: safety.contains(told_post, u, stood, refused))
         if not checks:
             return None
@@ -284,6 +286,10 @@ class MultiFidelityEntropySearch:
         """The unit-cube points of the real trials that did not fall (the safe set's anchors besides S₀)."""
         return np.array([self._to_unit(t.x) for t in self.told if t.fidelity == "real" and not t.fell]).reshape(
             -1, self.dim)
+
+    def _growth_points(self) -> np.ndarray | None:
+        """The real trials that stood and that the safe set grows from (SafeRealRegion.growing)."""
+        return self.safety.growing(self.gp.posterior(), self._stood())
 
     def _refused_unit(self) -> np.ndarray:
         return np.array([self._to_unit(x) for x in self.refused]).reshape(-1, self.dim)
@@ -303,7 +309,7 @@ class MultiFidelityEntropySearch:
         """Starts inside the safe set's step balls (SafeRealRegion.sample_near), or None without a step."""
         if self.safety is None or self.safety.step is None:
             return None
-        return self.safety.sample_near(rng, self._stood(), n=max(64, self.n_starts // 2))
+        return self.safety.sample_near(rng, self._growth_points(), n=max(64, self.n_starts // 2))
 
     def _posterior(self, with_pending: bool = True):
         if with_pending and self._pending:

@@ -81,6 +81,8 @@ def safety_options(study: Study) -> dict[str, Any]:
     starts = [[study.safe_start[n] for n in study.param_names]] if study.safe_start else []
     out = {"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
            "safe_starts": starts, "safe_step": study.safe_step}
+    if study.safe_anchor_margin is not None:
+        out["safe_anchor_margin"] = study.safe_anchor_margin
     if study.safety_check is not None:
         out["refused_fall_evidence"] = study.safety_check.fall_evidence
     return out

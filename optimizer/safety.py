@@ -57,6 +57,7 @@ class SafeRealRegion:
     beta: float = 3.0  # β
     seeds: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
     step: float | None = None  # r; None: no limit
+    anchor_margin: float | None = None  # m: grow only from stood trials with μ_real ≤ best + m; None: all
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.max_cost):
@@ -65,6 +66,8 @@ class SafeRealRegion:
             raise ValueError(f"the safety confidence β must be ≥ 0, got {self.beta!r}")
         if self.step is not None and not (np.isfinite(self.step) and self.step > 0):
             raise ValueError(f"the safe step must be > 0, got {self.step!r}")
+        if self.anchor_margin is not None and not (np.isfinite(self.anchor_margin) and self.anchor_margin >= 0):
+            raise ValueError(f"the anchor margin must be ≥ 0, got {self.anchor_margin!r}")
         seeds = np.asarray(self.seeds, float)
         if seeds.size and (seeds.ndim != 2 or np.any(seeds < 0) or np.any(seeds > 1)):
             raise ValueError("safe starting points must lie inside the bounds")
@@ -73,6 +76,18 @@ class SafeRealRegion:
         """μ_real(u) + β σ_real(u) under `post` (the told-data posterior)."""
         m, v = post.mean_var(np.atleast_2d(u), 1.0)
         return m + self.beta * np.sqrt(np.maximum(v, 0.0))
+
+    def growing(self, post, stood: np.ndarray | None) -> np.ndarray | None:
+        """The stood real trials the set may grow from: with an anchor margin m only those whose
+        μ_real(a) ≤ min_{b ∈ A} μ_real(b) + m under `post` (b over S₀ and every trial that stood)."""
+        if self.anchor_margin is None or stood is None or not np.size(stood):
+            return stood
+        a = np.atleast_2d(stood)
+        m_stood = post.mean_var(a, 1.0)[0]
+        best = float(m_stood.min())
+        if self.seeds.size:
+            best = min(best, float(post.mean_var(self.seeds, 1.0)[0].min()))
+        return a[m_stood <= best + self.anchor_margin]
 
     def anchors(self, stood: np.ndarray | None) -> np.ndarray:
         """A: S₀ and the real trials that stood (unit cube), the centres the step r is measured from."""

@@ -19,7 +19,8 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
     [safety]          max_fall_probability (0.2): no real trial where the sim fall model predicts more;
                       max_real_cost = J_safe (off): real trials only where μ_real + β σ_real ≤ J_safe or
                       at safe_start = {NAME = value, ...} (gains known to walk); confidence = β (3);
-                      step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood
+                      step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood;
+                      anchor_margin = m (off): only from a trial that stood whose μ_real is within m of the best
     [safety.check]    repeats = M (8), max_falls (0), sim = {SimConfig field = value, ...}: before a real
                       trial its gains walk M times in a pessimistic simulation (what the robot has and the
                       nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only);
@@ -105,6 +106,7 @@ class Study:
     safe_confidence: float = 3.0  # β
     safe_start: dict[str, float] | None = None  # S₀: gains known to walk
     safe_step: float | None = None  # r: largest step from S₀ or a real trial that stood (unit cube)
+    safe_anchor_margin: float | None = None  # m: grow only from real trials with μ_real ≤ best + m
     safety_check: SafetyCheck | None = None  # the pre-trial check in a pessimistic simulation
     sim_slots_extra: int = 0
     description: str = ""
@@ -290,7 +292,8 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     if termination.min_real_trials > reach:
         termination = dataclasses.replace(termination, min_real_trials=int(reach))
     safety = _table(data, "safety")
-    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step", "check"},
+    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step", "anchor_margin",
+                          "check"},
                 "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
     if max_fall > 1:
@@ -306,6 +309,11 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         if safe_limit is None:
             raise StudyError("safety.step needs safety.max_real_cost (the safe set's J_safe)")
         safe_step = _number(safe_step, "safety.step", positive=True)
+    anchor_margin = safety.get("anchor_margin")
+    if anchor_margin is not None:
+        if safe_step is None:
+            raise StudyError("safety.anchor_margin needs safety.step (it limits where the step is taken from)")
+        anchor_margin = _number(anchor_margin, "safety.anchor_margin", nonneg=True)
     task = _parse_task(data)
     check = _parse_safety_check(safety.get("check"), task)
     schedule = _table(data, "schedule")
@@ -317,7 +325,8 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     return Study(name=name, task=task, bounds=bounds,
                  fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
                  max_fall_probability=max_fall, safe_cost_limit=safe_limit, safe_confidence=confidence,
-                 safe_start=safe_start, safe_step=safe_step, safety_check=check, sim_slots_extra=extra, description=description, source=text)
+                 safe_start=safe_start, safe_step=safe_step, safe_anchor_margin=anchor_margin,
+                 safety_check=check, sim_slots_extra=extra, description=description, source=text)
 
 
 def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:

@@ -156,3 +156,45 @@ def test_the_recommendation_keeps_to_the_fall_gate_when_given_one():
     assert opt.fall_probability([gated])[0] <= 0.1 + 1e-9
     assert mean_gated > mean_free and abs(gated[0] - free[0]) > 0.1
     assert opt.recommend(max_fall_probability=1.0)[0] == pytest.approx(free)
+
+
+def _walked(opt, xs):
+    _tell_sims(opt)
+    for x in xs:
+        y, fell = f_real(x)
+        opt.tell([x], "real", y, fell=fell)
+    return opt
+
+
+def test_with_an_anchor_margin_the_set_grows_only_from_walks_near_the_best():
+    """Towards the robot's cliff (0.7) its walks get worse while the simulator still promises better: the
+    walk at 0.62 cost ≈ 34 against ≈ 28 at 0.5. With m = 3 it is no anchor, so nothing beyond 0.5 + r
+    is a candidate; without a margin the step reaches 0.77, past the cliff."""
+    walks = [0.35, 0.5, 0.62]
+    free, held = _walked(_opt(), walks), _walked(_opt(safe_anchor_margin=3.0), walks)
+    post = held.gp.posterior()
+    mu = post.mean_var(np.array([[0.5], [0.62]]), 1.0)[0]
+    assert mu[1] > mu[0] + 3.0  # the premise: the model sees the walk at 0.62 as worse by more than m
+    growing = held.safety.growing(post, held._stood())
+    assert np.round(growing[:, 0], 6).tolist() == [0.5]  # 0.35 walked ≈ 32.6: only S₀ keeps it an anchor
+    assert sorted(np.round(held.safety.anchors(growing)[:, 0], 6)) == [0.35, 0.5]
+    beyond = np.array([[0.69], [0.74]])
+    assert not held.safety.contains(post, beyond, growing).any()
+    # the same walks without a margin: the step from 0.62 covers both (the bound decides the rest)
+    assert np.all(((beyond - 0.62) ** 2).sum(-1) <= 0.15 ** 2)
+    assert free.safety.growing(free.gp.posterior(), free._stood()).shape == (3, 1)
+    for _ in range(6):  # every next trial is within a step of S₀ or of a walk near the best at its ask
+        anchors = held.safety.anchors(held.safety.growing(held.gp.posterior(), held._stood()))
+        s = held.ask(fidelity="real")
+        assert np.min(np.abs(anchors[:, 0] - s.x[0])) <= 0.15 + 1e-9, (s.x, anchors)
+        y, fell = f_real(float(s.x[0]))
+        held.tell(s.x, "real", y, fell=fell)
+
+
+def test_anchor_margin_zero_keeps_the_best_walk_and_bad_margins_are_refused():
+    opt = _walked(_opt(safe_anchor_margin=0.0), [0.35, 0.5, 0.62])
+    growing = opt.safety.growing(opt.gp.posterior(), opt._stood())
+    assert len(growing) >= 1 and np.all(np.abs(growing[:, 0] - 0.5) < 0.2)  # the best walk is kept
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="anchor margin"):
+            SafeRealRegion(50.0, 2.0, np.zeros((0, 1)), step=0.1, anchor_margin=bad)

@@ -53,6 +53,9 @@ def test_a_study_file_by_path(tmp_path):
         ("[safety]\nmax_real_cost = 50\nsafe_start = { x1 = 1.5 }\n", "safety.safe_start.x1"),
         ("[safety]\nmax_real_cost = 50\nstep = 0\n", "safety.step"),
         ("[safety]\nmax_real_cost = 50\nconfidence = -1\n", "safety.confidence"),
+        ("[safety]\nmax_real_cost = 50\nanchor_margin = 3\n", "safety.anchor_margin"),  # needs step
+        ("[safety]\nmax_real_cost = 50\nstep = 0.1\nanchor_margin = -1\n", "safety.anchor_margin"),
+        ("[safety]\nmax_real_cost = 50\nstep = 0.1\nanchor_margin = 'x'\n", "safety.anchor_margin"),
         ("[termination]\nmin_real_trials = -2\n", "termination.min_real_trials"),
         ("[termination]\nmin_real_trials = 1.5\n", "termination.min_real_trials"),
     ],
@@ -114,7 +117,10 @@ def test_the_real_safe_set_reaches_the_optimizer():
     opt = make_optimizer(study, seed=0)
     assert opt.safety.max_cost == 40.0 and opt.safety.beta == 2.5 and opt.safety.step == 0.1
     assert opt.safety.seeds.tolist() == [[0.25]]
+    assert opt.safety.anchor_margin is None  # off unless the study sets it
     assert make_optimizer(parse_study(BASE), seed=0).safety is None  # off unless the study asks
+    held = parse_study(BASE + "[safety]\nmax_real_cost = 40\nstep = 0.1\nanchor_margin = 3\n")
+    assert make_optimizer(held, seed=0).safety.anchor_margin == 3.0
 
 
 def test_a_min_real_trials_floor_out_of_reach_is_capped_to_the_robots_budget():
