@@ -37,6 +37,13 @@ starts alone 7 of MF-ES's 13 falls in 250 real trials (10 seeds) were there; wit
 and 4 at the cliff where the simulator's plateau begins (K_P ≈ 1, K_D ≈ 0.1), one step past a walk that
 stood.
 
+With an anchor margin m the set grows only from the real trials that stood and walked well: A is S₀
+and the trials a with μ_real(a) ≤ min_b μ_real(b) + m (b over S₀ and the trials that stood). Walks get
+worse towards a cliff before the robot falls there (at K_D = 0.1 their mean cost rises from 24 at
+K_P = 0.5 to 34 at 1.1), while the simulator may still promise better beyond: without the margin each
+walk that stood there is a new anchor one step nearer the cliff. μ_real rather than the walk's own
+cost, because the minimum of single noisy walks is a lucky one (σ ≈ 3.5 per walk).
+
 A candidate that the pre-trial check refused (it fell in the pessimistic simulation,
 workers/sim/safety_check.py) leaves S with a ball of radius r/2 around it: the acquisition's argmax
 barely moves when nothing but a fall label changed, and asking the same gains again would be refused
