@@ -292,9 +292,8 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     if termination.min_real_trials > reach:
         termination = dataclasses.replace(termination, min_real_trials=int(reach))
     safety = _table(data, "safety")
-    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step", "anchor_margin",
-                          "check"},
-                "safety.")
+    _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step",
+                         "anchor_margin", "check"}, "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
     if max_fall > 1:
         raise StudyError(f"safety.max_fall_probability must be in [0, 1], not {max_fall}")
