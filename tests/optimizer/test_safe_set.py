@@ -180,9 +180,11 @@ def test_with_an_anchor_margin_the_set_grows_only_from_walks_near_the_best():
     assert sorted(np.round(held.safety.anchors(growing)[:, 0], 6)) == [0.35, 0.5]
     beyond = np.array([[0.69], [0.74]])
     assert not held.safety.contains(post, beyond, growing).any()
-    # the same walks without a margin: the step from 0.62 covers both (the bound decides the rest)
-    assert np.all(((beyond - 0.62) ** 2).sum(-1) <= 0.15 ** 2)
-    assert free.safety.growing(free.gp.posterior(), free._stood()).shape == (3, 1)
+    # the same walks without a margin: every walk that stood is an anchor, and the step from 0.62 covers
+    # both points (the bound decides the rest)
+    free_anchors = free.safety.anchors(free.safety.growing(free.gp.posterior(), free._stood()))
+    assert free_anchors.shape == (4, 1)  # S₀ and the three walks
+    assert np.all(np.min(np.abs(free_anchors[:, 0][:, None] - beyond[:, 0][None, :]), axis=0) <= 0.15)
     for _ in range(6):  # every next trial is within a step of S₀ or of a walk near the best at its ask
         anchors = held.safety.anchors(held.safety.growing(held.gp.posterior(), held._stood()))
         s = held.ask(fidelity="real")
