@@ -152,7 +152,9 @@ def _interrupt_and_resume(first: subprocess.Popen, out: Path, port: int) -> None
     for trial_id, cost in done_before.items():  # finished trials stay as they were, not re-run
         same = next(t for t in trials if t.trial_id == trial_id)
         assert same.state == "done" and same.cost == cost and len(same.attempts) == 1
-    points = [(t.fidelity, tuple(sorted(t.params.items()))) for t in trials]
+    # no point asked twice, except after a failed trial (a starved loop's watchdog on a loaded machine): it
+    # told the optimizer nothing, so the next decision may well be the same gains, asked anew
+    points = [(t.fidelity, tuple(sorted(t.params.items()))) for t in trials if t.state != "failed"]
     assert len(points) == len(set(points))
     result = json.loads((out / "result.json").read_text())
     assert result["iterations"] == sum(t.state == "done" for t in trials)
