@@ -108,6 +108,7 @@ class MultiFidelityEntropySearch:
         safe_step: float | None = None,
         safe_anchor_margin: float | None = None,
         refused_fall_evidence: bool = True,
+        recommend_fall_cost: float | None = None,
     ):
         b = np.asarray(bounds, dtype=float)
         if b.ndim != 2 or b.shape[1] != 2 or len(b) == 0:
@@ -150,6 +151,10 @@ class MultiFidelityEntropySearch:
                                          None if safe_anchor_margin is None else float(safe_anchor_margin))
         elif safe_starts:
             raise ValueError("safe_starts need safe_cost_limit (the J_safe of the safe set)")
+        if recommend_fall_cost is not None and not (math.isfinite(recommend_fall_cost) and recommend_fall_cost > 0):
+            raise ValueError(f"the recommendation's fall cost must be a finite number > 0, got {recommend_fall_cost!r}")
+        # S_fall: recommend the minimizer of the expected real cost with the fall classifier (recommend())
+        self.recommend_fall_cost = None if recommend_fall_cost is None else float(recommend_fall_cost)
         self.told: list[_Told] = []
         self.refused: list[np.ndarray] = []  # real candidates the pre-trial check refused (original units)
         self.refused_fall_evidence = bool(refused_fall_evidence)  # tell_refused: also a sim fall label
@@ -413,16 +418,29 @@ class MultiFidelityEntropySearch:
 
     # ---- recommend and stop -------------------------------------------------------------------
     def recommend(self, max_fall_probability: float | None = None) -> tuple[np.ndarray, float, float]:
-        """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data.
+        """(x, mean, std) at the minimizer of the posterior mean of J_real given the told data, or with
+        `recommend_fall_cost` S_fall of the expected real cost
+
+            E[J_real(x)] = (1 − P_fall(x)) μ_real(x) + P_fall(x) S_fall,
+
+        P_fall from the fall classifier: the recommendation is the gains a lab then runs every day, and the
+        GP of J_real, smooth, prices the risk of gains the robot walked once or twice near a cliff at
+        nothing (ankle2d seed 8: gains with P_fall 0.084 that fell in 6 of 30 walks; elsewhere 0.025–0.046).
+        mean and std are μ_real and σ_real there.
 
         With a safe set the minimizer is sought inside it (gains the robot has walked safely near; the
         safe starts count), so that the recommendation is never a place the robot was not allowed to go;
         max_fall_probability: and where P(fall) ≤ p, the gate the real trials had (the safe starts pass
         as in `ask`); without a safe set, or before it holds any point, over the whole box."""
         post = self.gp.posterior()
+        s_fall = self.recommend_fall_cost
 
-        def neg_mean(u: np.ndarray, _: tuple[float, ...]) -> np.ndarray:
-            return -post.mean_var(u, 1.0)[0][:, None]
+        def neg_cost(u: np.ndarray, _: tuple[float, ...]) -> np.ndarray:
+            m = post.mean_var(u, 1.0)[0]
+            if s_fall is not None:
+                p = self._fall_prob_unit(u)
+                m = (1.0 - p) * m + p * s_fall
+            return -m[:, None]
 
         data = self.gp.x if len(self.gp) else None
         inside = self._real_feasibility(max_fall_probability) if self.safety is not None else None
@@ -431,13 +449,13 @@ class MultiFidelityEntropySearch:
             near = self._safe_candidates(self._rng(2))
             parts = [p for p in (data, self.safety.seeds, near) if p is not None and len(p)]
             starts = np.vstack(parts) if parts else None
-            best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
+            best = maximize(neg_cost, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})
-            _consider_seeds(best, neg_mean, self._gated_seeds(max_fall_probability))
+            _consider_seeds(best, neg_cost, self._gated_seeds(max_fall_probability))
             if not np.isfinite(best[1.0][1]):
                 best = None
         if best is None:
-            best = maximize(neg_mean, self.dim, self._rng(1), (1.0,), extra_starts=data, n_starts=256,
+            best = maximize(neg_cost, self.dim, self._rng(1), (1.0,), extra_starts=data, n_starts=256,
                             n_local=3, iters=12)
         u = best[1.0][0]
         m, v = post.mean_var(u[None, :], 1.0)

@@ -75,12 +75,16 @@ def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
 
 
 def safety_options(study: Study) -> dict[str, Any]:
-    """The study's real safe set (optimizer/safety.py) as MF-ES constructor options."""
+    """The study's real safe set (optimizer/safety.py) and the recommendation's fall cost as MF-ES
+    constructor options."""
+    out: dict[str, Any] = {}
+    if study.recommend_fall_cost is not None:
+        out["recommend_fall_cost"] = study.recommend_fall_cost
     if study.safe_cost_limit is None:
-        return {}
+        return out
     starts = [[study.safe_start[n] for n in study.param_names]] if study.safe_start else []
-    out = {"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
-           "safe_starts": starts, "safe_step": study.safe_step}
+    out.update({"safe_cost_limit": study.safe_cost_limit, "safe_confidence": study.safe_confidence,
+                "safe_starts": starts, "safe_step": study.safe_step})
     if study.safe_anchor_margin is not None:
         out["safe_anchor_margin"] = study.safe_anchor_margin
     if study.safety_check is not None:

@@ -20,7 +20,8 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       max_real_cost = J_safe (off): real trials only where μ_real + β σ_real ≤ J_safe or
                       at safe_start = {NAME = value, ...} (gains known to walk); confidence = β (3);
                       step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood;
-                      anchor_margin = m (off): only from a trial that stood whose μ_real is within m of the best
+                      anchor_margin = m (off): only from a trial that stood whose μ_real is within m of the best;
+                      recommend_fall_cost = S_fall (off): recommend the minimizer of (1 − P_fall) μ_real + P_fall S_fall
     [safety.check]    repeats = M (8), max_falls (0), sim = {SimConfig field = value, ...}: before a real
                       trial its gains walk M times in a pessimistic simulation (what the robot has and the
                       nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only);
@@ -107,6 +108,7 @@ class Study:
     safe_start: dict[str, float] | None = None  # S₀: gains known to walk
     safe_step: float | None = None  # r: largest step from S₀ or a real trial that stood (unit cube)
     safe_anchor_margin: float | None = None  # m: grow only from real trials with μ_real ≤ best + m
+    recommend_fall_cost: float | None = None  # S_fall of the recommendation's expected cost (None: μ_real)
     safety_check: SafetyCheck | None = None  # the pre-trial check in a pessimistic simulation
     sim_slots_extra: int = 0
     description: str = ""
@@ -293,7 +295,7 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         termination = dataclasses.replace(termination, min_real_trials=int(reach))
     safety = _table(data, "safety")
     _check_keys(safety, {"max_fall_probability", "max_real_cost", "confidence", "safe_start", "step",
-                         "anchor_margin", "check"}, "safety.")
+                         "anchor_margin", "recommend_fall_cost", "check"}, "safety.")
     max_fall = _number(safety.get("max_fall_probability", 0.2), "safety.max_fall_probability", nonneg=True)
     if max_fall > 1:
         raise StudyError(f"safety.max_fall_probability must be in [0, 1], not {max_fall}")
@@ -313,6 +315,9 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
         if safe_step is None:
             raise StudyError("safety.anchor_margin needs safety.step (it limits where the step is taken from)")
         anchor_margin = _number(anchor_margin, "safety.anchor_margin", nonneg=True)
+    fall_cost = safety.get("recommend_fall_cost")
+    if fall_cost is not None:
+        fall_cost = _number(fall_cost, "safety.recommend_fall_cost", positive=True)
     task = _parse_task(data)
     check = _parse_safety_check(safety.get("check"), task)
     schedule = _table(data, "schedule")
@@ -325,7 +330,7 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
                  fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
                  max_fall_probability=max_fall, safe_cost_limit=safe_limit, safe_confidence=confidence,
                  safe_start=safe_start, safe_step=safe_step, safe_anchor_margin=anchor_margin,
-                 safety_check=check, sim_slots_extra=extra, description=description, source=text)
+                 recommend_fall_cost=fall_cost, safety_check=check, sim_slots_extra=extra, description=description, source=text)
 
 
 def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:

@@ -158,6 +158,33 @@ def test_the_recommendation_keeps_to_the_fall_gate_when_given_one():
     assert opt.recommend(max_fall_probability=1.0)[0] == pytest.approx(free)
 
 
+def test_with_a_fall_cost_the_recommendation_prices_the_fall_probability():
+    """The robot walked well at 0.35 and 0.55, and past 0.55, where μ_real is lowest, the simulation fell:
+    the plain recommendation is at the safe set's edge there; with S_fall it is the minimizer of
+    (1 − P_fall) μ_real + P_fall S_fall, back by the walk at 0.35 — worse on μ_real, far less likely to fall,
+    and better in expectation."""
+    def prepared(**kw):
+        opt = _opt(**kw)
+        _tell_sims(opt)
+        for x, y in ((0.35, 24.0), (0.45, 27.0), (0.55, 22.0)):
+            opt.tell([x], "real", y)
+        for x in (0.55, 0.58, 0.6, 0.62, 0.65):
+            opt.tell([x], "sim", f_sim(x), fell=True)
+        return opt
+
+    plain = prepared()
+    x_plain, mu_plain, _ = plain.recommend()
+    priced = prepared(recommend_fall_cost=100.0)
+    x_priced, mu_priced, _ = priced.recommend()
+    p_plain, p_priced = priced.fall_probability([x_plain, x_priced])
+    assert p_priced < 0.5 * p_plain and mu_priced > mu_plain
+    expected = lambda mu, p: (1.0 - p) * mu + p * 100.0  # noqa: E731
+    assert expected(mu_priced, p_priced) < expected(mu_plain, p_plain)
+    assert x_plain[0] > 0.6 and abs(x_priced[0] - 0.35) <= 0.1
+    with pytest.raises(ValueError, match="fall cost"):
+        _opt(recommend_fall_cost=-1.0)
+
+
 def _walked(opt, xs):
     _tell_sims(opt)
     for x in xs:

@@ -56,6 +56,9 @@ def test_a_study_file_by_path(tmp_path):
         ("[safety]\nmax_real_cost = 50\nanchor_margin = 3\n", "safety.anchor_margin"),  # needs step
         ("[safety]\nmax_real_cost = 50\nstep = 0.1\nanchor_margin = -1\n", "safety.anchor_margin"),
         ("[safety]\nmax_real_cost = 50\nstep = 0.1\nanchor_margin = 'x'\n", "safety.anchor_margin"),
+        ("[safety]\nrecommend_fall_cost = 0\n", "safety.recommend_fall_cost"),
+        ("[safety]\nrecommend_fall_cost = nan\n", "safety.recommend_fall_cost"),
+        ("[safety]\nrecommend_fall_cost = true\n", "safety.recommend_fall_cost"),
         ("[termination]\nmin_real_trials = -2\n", "termination.min_real_trials"),
         ("[termination]\nmin_real_trials = 1.5\n", "termination.min_real_trials"),
     ],
@@ -121,6 +124,11 @@ def test_the_real_safe_set_reaches_the_optimizer():
     assert make_optimizer(parse_study(BASE), seed=0).safety is None  # off unless the study asks
     held = parse_study(BASE + "[safety]\nmax_real_cost = 40\nstep = 0.1\nanchor_margin = 3\n")
     assert make_optimizer(held, seed=0).safety.anchor_margin == 3.0
+    assert make_optimizer(held, seed=0).recommend_fall_cost is None  # off unless the study sets it
+    # the recommendation's fall cost needs no safe set: it prices the fall classifier's P_fall
+    priced = parse_study(BASE + "[safety]\nrecommend_fall_cost = 100\n")
+    assert make_optimizer(priced, seed=0).recommend_fall_cost == 100.0
+    assert make_optimizer(priced, seed=0).safety is None
 
 
 def test_a_min_real_trials_floor_out_of_reach_is_capped_to_the_robots_budget():
