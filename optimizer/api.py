@@ -425,8 +425,8 @@ class MultiFidelityEntropySearch:
 
         P_fall from the fall classifier: the recommendation is the gains a lab then runs every day, and the
         GP of J_real, smooth, prices the risk of gains the robot walked once or twice near a cliff at
-        nothing (ankle2d seed 8: gains with P_fall 0.084 that fell in 6 of 30 walks; elsewhere 0.025–0.046).
-        mean and std are μ_real and σ_real there.
+        nothing (ankle2d seed 8: gains with P_fall 0.084 that fell in 6 of 30 walks; most recommendations
+        have 0.025–0.05). mean and std are μ_real and σ_real there.
 
         With a safe set the minimizer is sought inside it (gains the robot has walked safely near; the
         safe starts count), so that the recommendation is never a place the robot was not allowed to go;

@@ -21,7 +21,7 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       at safe_start = {NAME = value, ...} (gains known to walk); confidence = β (3);
                       step = r: at most r (fraction of the ranges) from safe_start or a real trial that stood;
                       anchor_margin = m (off): only from a trial that stood whose μ_real is within m of the best;
-                      recommend_fall_cost = S_fall (off): recommend the minimizer of (1 − P_fall) μ_real + P_fall S_fall
+                      recommend_fall_cost = S_fall (off): recommend argmin (1 − P_fall) μ_real + P_fall S_fall
     [safety.check]    repeats = M (8), max_falls (0), sim = {SimConfig field = value, ...}: before a real
                       trial its gains walk M times in a pessimistic simulation (what the robot has and the
                       nominal simulator lacks, e.g. command_latency_cycles); refused if more fall (gait only);
@@ -330,7 +330,8 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
                  fidelities=_parse_fidelities(data), model=model, termination=termination, budget=budget,
                  max_fall_probability=max_fall, safe_cost_limit=safe_limit, safe_confidence=confidence,
                  safe_start=safe_start, safe_step=safe_step, safe_anchor_margin=anchor_margin,
-                 recommend_fall_cost=fall_cost, safety_check=check, sim_slots_extra=extra, description=description, source=text)
+                 recommend_fall_cost=fall_cost, safety_check=check, sim_slots_extra=extra,
+                 description=description, source=text)
 
 
 def _parse_safety_check(table: Any, task: dict[str, Any]) -> SafetyCheck | None:
