@@ -74,31 +74,45 @@ def _posterior_1d(run: RunData, out_dir: Path) -> Path:
     return save_figure(fig, out_dir / "posterior.png")
 
 
+def _mean_levels(means: np.ndarray, n: int = 21) -> np.ndarray:
+    """Contour levels of the mean from its minimum m to min(max, q + 2 (q − m)), q the median (higher
+    values: the top colour). A fall costs 100 and walks 20–40, so a scale to the maximum leaves the basin
+    where the answer is a single colour; the median stays among the walks while falls hold less than half
+    of the plane."""
+    lo, q, hi = float(means.min()), float(np.median(means)), float(means.max())
+    top = min(hi, q + 2.0 * (q - lo))
+    return np.linspace(lo, max(top, lo + 1e-6), n)
+
+
 def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
     stages = _stages(run)
     opts = [rebuild(run, upto, fids) for _, upto, fids in stages]
-    center = opts[1].recommend(run.study.max_fall_probability)[0]
+    # each column's own recommendation; 4D slices all pass through the end's, so there the star is that one
+    recs = [opt.recommend(run.study.max_fall_probability)[0] for opt in opts]
+    center = recs[1]
     pairs = slice_pairs(len(run.names))
     fig, axes = plt.subplots(2 * len(pairs), 3, figsize=(14, 4.2 * 2 * len(pairs)), squeeze=False)
     for r, (i, j) in enumerate(pairs):
         slices = [grid_slice(opt, i, j, center, n_grid) for opt in opts]
-        vmin, vmax = min(s.mean.min() for s in slices), max(s.mean.max() for s in slices)
+        levels = _mean_levels(np.concatenate([s.mean.ravel() for s in slices]))
         smax = max(s.std.max() for s in slices)
         for c, ((title, upto, fids), sl) in enumerate(zip(stages, slices)):
-            for k, (field, levels, cmap, what) in enumerate(
-                    ((sl.mean, np.linspace(vmin, vmax + 1e-9, 21), "viridis", "mean"),
+            star = recs[c] if len(run.names) == 2 else center
+            for k, (field, lv, cmap, what) in enumerate(
+                    ((sl.mean, levels, "viridis", "mean"),
                      (sl.std, np.linspace(0, smax + 1e-9, 21), "Greys", "std"))):
                 ax = axes[2 * r + k, c]
-                cs = ax.contourf(sl.xs, sl.ys, field, levels=levels, cmap=cmap)
+                cs = ax.contourf(sl.xs, sl.ys, field, levels=lv, cmap=cmap, extend="max" if k == 0 else "neither")
                 fig.colorbar(cs, ax=ax, shrink=0.85)
                 _scatter(ax, run, upto, fids, i, j)
-                ax.plot([center[i]], [center[j]], "*", color="gold", markeredgecolor="k", markersize=13)
+                ax.plot([star[i]], [star[j]], "*", color="gold", markeredgecolor="k", markersize=13)
                 ax.set_xlabel(run.names[i])
                 ax.set_ylabel(run.names[j])
                 ax.set_xlim(sl.xs[0], sl.xs[-1])
                 ax.set_ylim(sl.ys[0], sl.ys[-1])
                 ax.set_title(f"{what} of J_real, {title}", fontsize=9)
         axes[2 * r, 0].legend(fontsize=7, loc="upper right")
-    where = "" if len(run.names) == 2 else "; 2D slices through ★, trials projected"
+    where = (" of each column's data" if len(run.names) == 2
+             else " at the end; 2D slices through it, trials projected")
     fig.suptitle(f"{run.study.name}: posterior of the real cost (sim blue, real red, ★ recommendation{where})")
     return save_figure(fig, out_dir / "posterior.png", dpi=80)
