@@ -13,7 +13,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from simreal.report.experiment_targets import ground_truth_key  # noqa: E402
-from simreal.report.figure_io import save_figure  # noqa: E402
+from simreal.report.figure_io import cost_levels, save_figure  # noqa: E402
 
 COLORS = {"mfes": "tab:red", "es_real": "tab:orange", "random": "tab:green", "expert": "tab:blue",
           "zero": "0.4", "sim_optimal": "tab:cyan", "real_optimum": "k", "refined_optimum": "0.25"}
@@ -69,18 +69,18 @@ def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
     axes = [np.asarray(a) for a in real["axes"]]
     names = real["names"]
     shape = [len(a) for a in axes]
-    fig, panels = plt.subplots(1, 2, figsize=(12, 4.6))
+    fig, panels = plt.subplots(1, 2, figsize=(12, 5.2))
     opt_idx = np.unravel_index(int(np.argmin(real["cost"])), shape)
     for ax, grid, title in ((panels[0], sim, "J_sim (dense grid)"),
                             (panels[1], real, "J_real, fake robot (dense grid)")):
         v = np.asarray(grid["cost"]).reshape(shape)
         if len(shape) > 2:  # slice through the real optimum
             v = v[(slice(None), slice(None)) + tuple(opt_idx[2:])]
-        cs = ax.contourf(axes[0], axes[1], v.T, levels=20, cmap="viridis")
-        fig.colorbar(cs, ax=ax)
         falls = np.asarray(grid["falls"]).reshape(shape)
         if len(shape) > 2:
             falls = falls[(slice(None), slice(None)) + tuple(opt_idx[2:])]
+        cs = ax.contourf(axes[0], axes[1], v.T, levels=cost_levels(v), cmap="viridis", extend="max")
+        fig.colorbar(cs, ax=ax)
         fi, fj = np.nonzero(falls)
         ax.scatter(axes[0][fi], axes[1][fj], marker="x", c="w", s=18, label="fell")
         for key, marker in (("sim_grid_argmin", "s"), ("real_grid_argmin", "*")):
@@ -93,14 +93,19 @@ def _grids(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> Path:
             ax.plot([p[names[0]]], [p[names[1]]], "P", color="gold", mec="k", ms=11, label=LABELS["refined_optimum"])
         p = result["evaluation"]["expert"]["params"]
         ax.plot([p[names[0]]], [p[names[1]]], "D", color=COLORS["expert"], mec="w", ms=8, label="expert")
+        seen: set[str] = set()
         for (method, seed), r in sorted(runs.items()):
             f = r["final"]
-            ax.plot([f[names[0]]], [f[names[1]]], "o", color=COLORS[method], mec="w", ms=7)
+            ax.plot([f[names[0]]], [f[names[1]]], "o", color=COLORS[method], mec="w", ms=7,
+                    label=None if method in seen else f"{LABELS[method]}: recommended, per seed")
+            seen.add(method)
         ax.set_xlabel(names[0])
         ax.set_ylabel(names[1])
         ax.set_title(title, fontsize=9)
-    panels[0].legend(fontsize=7, loc="upper right")
-    return save_figure(fig, out / "experiment_grids.png")
+    handles, labels = panels[0].get_legend_handles_labels()
+    # below the maps, which stay clear; grey, so that the white "fell" crosses show
+    fig.legend(handles, labels, fontsize=7, loc="lower center", ncol=4, facecolor="0.6", framealpha=1.0)
+    return save_figure(fig, out / "experiment_grids.png", rect=(0.0, 0.13, 1.0, 1.0))
 
 
 def experiment_figures(result: dict, runs: dict, sim: dict, real: dict, out: Path) -> list[Path]:

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from simreal.report.figure_io import save_figure  # noqa: E402
+from simreal.report.figure_io import cost_levels, save_figure  # noqa: E402
 from simreal.report.posterior import grid_slice, line, rebuild, slice_pairs, trial_points  # noqa: E402
 from simreal.report.run_data import RunData  # noqa: E402
 
@@ -74,16 +74,6 @@ def _posterior_1d(run: RunData, out_dir: Path) -> Path:
     return save_figure(fig, out_dir / "posterior.png")
 
 
-def _mean_levels(means: np.ndarray, n: int = 21) -> np.ndarray:
-    """Contour levels of the mean from its minimum m to min(max, q + 2 (q − m)), q the median (higher
-    values: the top colour). A fall costs 100 and walks 20–40, so a scale to the maximum leaves the basin
-    where the answer is a single colour; the median stays among the walks while falls hold less than half
-    of the plane."""
-    lo, q, hi = float(means.min()), float(np.median(means)), float(means.max())
-    top = min(hi, q + 2.0 * (q - lo))
-    return np.linspace(lo, max(top, lo + 1e-6), n)
-
-
 def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
     stages = _stages(run)
     opts = [rebuild(run, upto, fids) for _, upto, fids in stages]
@@ -94,7 +84,7 @@ def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
     fig, axes = plt.subplots(2 * len(pairs), 3, figsize=(14, 4.2 * 2 * len(pairs)), squeeze=False)
     for r, (i, j) in enumerate(pairs):
         slices = [grid_slice(opt, i, j, center, n_grid) for opt in opts]
-        levels = _mean_levels(np.concatenate([s.mean.ravel() for s in slices]))
+        levels = cost_levels(np.concatenate([s.mean.ravel() for s in slices]))
         smax = max(s.std.max() for s in slices)
         for c, ((title, upto, fids), sl) in enumerate(zip(stages, slices)):
             star = recs[c] if len(run.names) == 2 else center
