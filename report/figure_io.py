@@ -21,9 +21,9 @@ def save_figure(fig, path: Path, dpi: int = 90, rect: tuple[float, float, float,
 
 def cost_levels(costs: np.ndarray, n: int = 21) -> np.ndarray:
     """Contour levels of a cost map from its minimum m to min(max, q + 2 (q − m)), q the median; higher
-    values take the top colour. A fall costs 100 and walks 20–40, so a scale to the
-    maximum leaves the basin where the answer is a single colour; the median stays among the walks while
-    falls hold less than half of the map."""
+    values take the top colour. A fall costs 100 and walks 20–40, so a scale to the maximum leaves the
+    basin where the answer is a single colour; the median stays among the walks while falls hold less
+    than half of the map."""
     c = np.asarray(costs, float)
     lo, q, hi = float(c.min()), float(np.median(c)), float(c.max())
     top = min(hi, q + 2.0 * (q - lo))
