@@ -112,12 +112,15 @@ def write_report(run_dir: Path | str, walks: int = 10, evaluate: bool = True, jo
     figures["costs"] = costs_figure(run, fig_dir)
     figures["recommendation"] = recommendation_figure(run, history, fig_dir)
     doc.figure(figures["costs"], "Cost of every trial by fidelity (× = fell)", run.run_dir)
-    doc.figure(figures["recommendation"], "Predicted J_real at the recommendation after t results", run.run_dir)
+    doc.figure(figures["recommendation"], "Predicted J_real at the recommendation after t results (with the "
+               "evaluation: what the recommendation and the expert's gains walked, at the right)", run.run_dir)
     evaluation = None
     if run.kind == "function":
         _function_section(doc, run, rec)
     elif evaluate:
         evaluation = _gait_section(doc, run, rec, walks, jobs, figures)
+        if evaluation is not None:  # the same figure, now with what the recommendation walked
+            recommendation_figure(run, history, fig_dir, evaluation)
     else:
         doc.heading("Evaluation on the fake robot")
         doc.text("Skipped (`--no-walks`).")

@@ -102,11 +102,14 @@ def _reusable(path: Path, scenario_name: str, param_sets: dict[str, dict], walks
 
 def evaluate_sets(run_dir: Path, scenario, param_sets: dict[str, dict[str, float]], walks: int = 10,
                   jobs: int = 2, force: bool = False) -> dict[str, Any]:
-    """Walk every set `walks` times (or reuse DIR/evaluation.json); returns the stored evaluation."""
+    """Walk every set `walks` times (or reuse DIR/evaluation.json and its traces); returns the stored
+    evaluation. Without DIR/evaluation_traces.npz (a results folder kept without it) the walks are made
+    again, on the same seeds, for the phase plots: the costs come out as before."""
     path = run_dir / "evaluation.json"
     if walks < 1:
         raise ValueError(f"--walks must be ≥ 1, got {walks}")
-    old = None if force else _reusable(path, scenario.name, param_sets, walks)
+    have_traces = (run_dir / "evaluation_traces.npz").is_file()
+    old = None if force or not have_traces else _reusable(path, scenario.name, param_sets, walks)
     if old is not None:
         return old
     seeds = [EVAL_SEED0 + k for k in range(walks)]

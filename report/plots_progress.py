@@ -83,8 +83,11 @@ def costs_figure(run: RunData, out_dir: Path) -> Path | None:
     return save_figure(fig, out_dir / "costs.png")
 
 
-def recommendation_figure(run: RunData, history: list[dict], out_dir: Path) -> Path | None:
-    """recommendation.png: predicted J_real (mean ± 2σ) at the recommendation after t results."""
+def recommendation_figure(run: RunData, history: list[dict], out_dir: Path,
+                          evaluation: dict | None = None) -> Path | None:
+    """recommendation.png: predicted J_real (mean ± 2σ) at the recommendation after t results; with the
+    report's `evaluation`, also what the final recommendation and the expert's gains cost in their walks
+    (mean ± 95 % CI), at the right: a prediction pulled down by a few lucky walks shows as a gap there."""
     if not history:
         return None
     t = np.array([h["told"] for h in history])
@@ -96,6 +99,14 @@ def recommendation_figure(run: RunData, history: list[dict], out_dir: Path) -> P
     real_at = [i + 1 for i, d in enumerate(run.done) if d.fidelity == "real"]
     for k, r in enumerate(real_at):
         ax.axvline(r, color=REAL_COLOR, alpha=0.25, lw=0.8, label="real trial" if k == 0 else None)
+    if evaluation is not None:
+        end = t[-1] + max(2.0, 0.02 * t[-1])
+        for k, (name, color) in enumerate((("recommended", "purple"), ("expert", "tab:blue"))):
+            got = evaluation["sets"].get(name, {}).get("summary", {}).get("cost")
+            if got:
+                ax.errorbar([end + 2.0 * k], [got["mean"]], yerr=[got["ci95"]], fmt="s", color=color, capsize=3,
+                            label=f"{name}: walked {got['mean']:.1f} ± {got['ci95']:.1f} "
+                                  f"({evaluation['walks']} walks, 95 % CI)")
     ax.set_xlabel("trials told")
     ax.set_ylabel("J_real")
     ax.set_title(f"{run.study.name}: the recommendation's predicted real cost")
