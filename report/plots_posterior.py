@@ -105,4 +105,4 @@ def _posterior_2d(run: RunData, out_dir: Path, n_grid: int) -> Path:
     where = (" of each column's data" if len(run.names) == 2
              else " at the end; 2D slices through it, trials projected")
     fig.suptitle(f"{run.study.name}: posterior of the real cost (sim blue, real red, ★ recommendation{where})")
-    return save_figure(fig, out_dir / "posterior.png", dpi=80)
+    return save_figure(fig, out_dir / "posterior.png", dpi=80, rect=(0.0, 0.0, 1.0, 1.0 - 0.4 / fig.get_figheight()))

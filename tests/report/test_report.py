@@ -48,6 +48,13 @@ max_sim_trials = 5  # so that the robot walks within the 9 iterations
 """
 
 
+GAIT4D_STUDY = (GAIT_STUDY.replace('name = "ankle2d_ci"', 'name = "arm_ankle4d_ci"')
+                .replace('scenario = "ankle2d"', 'scenario = "arm_ankle4d"')
+                .replace("min_iterations = 4", "min_iterations = 4\nthreshold = 1e-9  # the robot's turn comes")
+                .replace('"ankle_tilt.p" = [0.0, 1.5]', '"arm_swing.p" = [0.0, 6.0]\n"arm_swing.d" = [0.0, 1.5]\n'
+                         '"ankle_tilt.p" = [0.0, 1.5]'))
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -66,6 +73,16 @@ def gait_run(tmp_path_factory) -> Path:
     base = tmp_path_factory.mktemp("gait")
     study = base / "ankle_ci.toml"
     study.write_text(GAIT_STUDY)
+    out = base / "run"
+    _run(out, str(study), "--sim-workers", "1")
+    return out
+
+
+@pytest.fixture(scope="module")
+def gait4d_run(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("gait4d")
+    study = base / "arm_ankle4d_ci.toml"
+    study.write_text(GAIT4D_STUDY)
     out = base / "run"
     _run(out, str(study), "--sim-workers", "1")
     return out
@@ -190,6 +207,22 @@ def test_gait_report_figures_counts_and_improvements(gait_run: Path) -> None:
     assert simreal_main(["report", str(gait_run), "--no-walks"]) == 0
     quick = (gait_run / "report.md").read_text()
     assert "Skipped (`--no-walks`)" in quick and "phase.png" not in quick
+
+
+def test_4d_report_slices_the_posterior_through_the_recommendation(gait4d_run: Path) -> None:
+    assert simreal_main(["report", str(gait4d_run), "--walks", "2"]) == 0
+    report = (gait4d_run / "report.md").read_text()
+    figures = _figures(report, gait4d_run)
+    _assert_pngs(figures)
+    _assert_counts_match(report, gait4d_run)
+    data = (gait4d_run / "figures" / "posterior.png").read_bytes()
+    width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+    assert height > width  # two slices (arm P–D, ankle P–D), mean and std each: four rows of three columns
+    assert _ledger_counts(gait4d_run)["done"]["real"] > 0  # the real-trials-only column has data
+    result = json.loads((gait4d_run / "result.json").read_text())
+    ev = json.loads((gait4d_run / "evaluation.json").read_text())
+    assert set(ev["sets"]["recommended"]["params"]) == {"arm_swing.p", "arm_swing.d", "ankle_tilt.p", "ankle_tilt.d"}
+    assert ev["sets"]["recommended"]["params"] == pytest.approx(result["recommendation"]["params"])
 
 
 def test_function_report_degrades_to_1d(function_run: Path) -> None:
