@@ -199,7 +199,8 @@ def test_gait_report_figures_counts_and_improvements(gait_run: Path) -> None:
     before = json.loads((gait_run / "evaluation.json").read_text())
     (gait_run / "evaluation_traces.npz").unlink()
     assert simreal_main(["report", str(gait_run), "--walks", "3"]) == 0
-    assert (gait_run / "evaluation_traces.npz").is_file() and "figures/phase.png" in (gait_run / "report.md").read_text()
+    assert (gait_run / "evaluation_traces.npz").is_file()
+    assert "figures/phase.png" in (gait_run / "report.md").read_text()
     again = json.loads((gait_run / "evaluation.json").read_text())
     assert [w["cost"] for w in again["sets"]["recommended"]["walks"]] == pytest.approx(
         [w["cost"] for w in before["sets"]["recommended"]["walks"]])
