@@ -68,24 +68,24 @@ def _run(out: Path, *args: str) -> None:
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
 
 
-@pytest.fixture(scope="module")
-def gait_run(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("gait")
-    study = base / "ankle_ci.toml"
-    study.write_text(GAIT_STUDY)
+def _study_run(tmp_path_factory, name: str, study_text: str) -> Path:
+    """A short `simreal run` of the study in `study_text` (one sim worker); returns its run folder."""
+    base = tmp_path_factory.mktemp(name)
+    study = base / f"{name}.toml"
+    study.write_text(study_text)
     out = base / "run"
     _run(out, str(study), "--sim-workers", "1")
     return out
+
+
+@pytest.fixture(scope="module")
+def gait_run(tmp_path_factory) -> Path:
+    return _study_run(tmp_path_factory, "ankle2d_ci", GAIT_STUDY)
 
 
 @pytest.fixture(scope="module")
 def gait4d_run(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("gait4d")
-    study = base / "arm_ankle4d_ci.toml"
-    study.write_text(GAIT4D_STUDY)
-    out = base / "run"
-    _run(out, str(study), "--sim-workers", "1")
-    return out
+    return _study_run(tmp_path_factory, "arm_ankle4d_ci", GAIT4D_STUDY)
 
 
 @pytest.fixture(scope="module")
