@@ -64,14 +64,22 @@ MAX_REFUSALS_IN_A_ROW = 10  # real candidates refused by the safety check before
 
 def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
     """The MF-ES library configured from a study file."""
-    m, t = study.model, study.termination
+    t = study.termination
     return MultiFidelityEntropySearch(
         bounds=study.bounds_list, costs={**study.costs, "real": study.fidelities["real"].cost}, seed=seed,
-        lengthscale_fraction=m.lengthscale_fraction, alpha=m.alpha, sigma_sim=m.sigma_sim,
-        sigma_error=m.sigma_error, mean_sim=m.mean_sim, mean_error=m.mean_error, noise_sim=m.noise_sim,
-        noise_error=m.noise_error, n_representers=m.representers, hyperparameters=m.hyperparameters,
-        termination_threshold=t.threshold, termination_velocity=t.velocity, min_iterations=t.min_iterations,
-        max_iterations=t.max_iterations, min_real_trials=t.min_real_trials, **safety_options(study))
+        **model_options(study), termination_threshold=t.threshold, termination_velocity=t.velocity,
+        min_iterations=t.min_iterations, max_iterations=t.max_iterations, min_real_trials=t.min_real_trials,
+        **safety_options(study))
+
+
+def model_options(study: Study) -> dict[str, Any]:
+    """The study's [model] as MF-ES constructor options (also the experiment harness's: one mapping, so
+    that a key set in a study or by --set reaches both)."""
+    m = study.model
+    return {"lengthscale_fraction": m.lengthscale_fraction, "alpha": m.alpha, "sigma_sim": m.sigma_sim,
+            "sigma_error": m.sigma_error, "mean_sim": m.mean_sim, "mean_error": m.mean_error,
+            "noise_sim": m.noise_sim, "noise_error": m.noise_error, "n_representers": m.representers,
+            "hyperparameters": m.hyperparameters}
 
 
 def safety_options(study: Study) -> dict[str, Any]:

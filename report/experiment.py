@@ -195,7 +195,7 @@ def load_scenario_study(scenario: str, overrides: tuple[str, ...] = ()):
 
 def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, Any]:
     """The optimizer's settings: the shipped study's, else a prior from the grids (see the module doc)."""
-    from simreal.optimizer.daemon import safety_options
+    from simreal.optimizer.daemon import model_options, safety_options
     from simreal.studies import StudyError
 
     try:
@@ -206,10 +206,9 @@ def model_settings(cfg: ExperimentConfig, sim: dict, real: dict) -> dict[str, An
         model = {"lengthscale_fraction": 0.125, "alpha": 0.25, **prior_from_grids(sim, real, cfg.sim_repeats)}
         return {"model": model, "threshold": 1e-3 if cfg.threshold is None else cfg.threshold,
                 "max_fall_probability": 0.2, "costs": {"sim": 10.0, "real": 50.0}, "source": "grids"}
-    m = study.model
-    model = {k: getattr(m, k) for k in ("lengthscale_fraction", "alpha", "sigma_sim", "sigma_error", "mean_sim",
-                                        "mean_error", "noise_sim", "noise_error")}
-    return {"model": model, "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
+    return {"model": model_options(study),
+            "threshold": study.termination.threshold if cfg.threshold is None else cfg.threshold,
+            "velocity": study.termination.velocity,
             "min_real_trials": study.termination.min_real_trials,
             "max_fall_probability": study.max_fall_probability, "safety": safety_options(study),
             "max_sim_trials": study.budget.max_sim_trials,
@@ -226,6 +225,7 @@ def _optimizer(cfg: ExperimentConfig, bounds, settings: dict, seed: int, costs: 
     safety = settings.get("safety", {}) if "sim" in costs else {}
     return MultiFidelityEntropySearch(bounds, costs, seed, min_iterations=cfg.min_iterations,
                                       max_iterations=cfg.max_iterations, termination_threshold=settings["threshold"],
+                                      termination_velocity=settings.get("velocity", 0.9),
                                       min_real_trials=settings.get("min_real_trials", 0), **settings["model"],
                                       **safety)
 

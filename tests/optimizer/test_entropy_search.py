@@ -1,6 +1,5 @@
 """ΔH by the innovation lookahead against a brute-force Monte Carlo lookahead, for both fidelities."""
 import numpy as np
-import pytest
 from scipy.special import ndtri
 from scipy.stats import spearmanr
 

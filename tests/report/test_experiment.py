@@ -103,3 +103,22 @@ def test_a_refined_optimum_is_the_ground_truth_only_when_its_walks_are_better() 
     # one that walked worse than the grid's does not replace it
     worse = dict(base, refined_optimum=_set(24.5, 1.0))
     assert targets({"evaluation": worse}, runs, dim=2)["ground_truth"] == "real_optimum"
+
+
+def test_the_harness_builds_the_optimizer_the_daemon_builds_from_the_same_study() -> None:
+    """`simreal experiment --set KEY=VALUE` must reach MF-ES as `simreal run --set` does (the harness once
+    dropped model.representers, model.hyperparameters and termination.velocity without a word)."""
+    from simreal.optimizer.daemon import make_optimizer
+    from simreal.report.experiment import ExperimentConfig, _optimizer, load_scenario_study, model_settings
+    from simreal.workers.gait.scenarios import get_scenario
+
+    overrides = ("model.hyperparameters=fit", "model.representers=40", "termination.velocity=0.8",
+                 "model.noise_error=3.3", "safety.step=0.12")
+    cfg = ExperimentConfig(scenario="ankle2d", overrides=overrides, max_iterations=150)
+    settings = model_settings(cfg, {}, {})
+    harness = _optimizer(cfg, list(get_scenario("ankle2d").bounds.values()), settings, 0, dict(settings["costs"]))
+    daemon = make_optimizer(load_scenario_study("ankle2d", overrides), 0)
+    for opt in (harness, daemon):
+        assert (opt.hyperparameters, opt.n_representers, opt.termination.velocity) == ("fit", 40, 0.8)
+    assert repr(harness.prior_kernel) == repr(daemon.prior_kernel)  # the noise 3.3 in both
+    assert harness.safety.step == daemon.safety.step == 0.12
