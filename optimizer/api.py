@@ -27,6 +27,9 @@ from .safety import SafeRealRegion
 from .termination import EntropyTermination
 
 FIDELITIES: dict[str, float] = {"sim": 0.0, "real": 1.0}
+# "fixed": the configured kernel (the paper's); "fit": MAP of the lengthscales, σ_sim and σ_ε
+# (optimizer/hyperfit.py) every `refit_every` tells; "fit_lengthscales": the same with σ_ε as configured
+HYPERPARAMETER_MODES = ("fixed", "fit", "fit_lengthscales")
 
 
 class NoFeasiblePoint(RuntimeError):
@@ -123,8 +126,8 @@ class MultiFidelityEntropySearch:
                 raise ValueError(f"cost of {name!r} must be a finite number > 0, got {w!r}")
         if "real" not in costs:
             raise ValueError("costs must include 'real': p_min lives on the real cost")
-        if hyperparameters not in ("fixed", "fit"):
-            raise ValueError("hyperparameters must be 'fixed' or 'fit'")
+        if hyperparameters not in HYPERPARAMETER_MODES:
+            raise ValueError(f"hyperparameters must be one of {', '.join(HYPERPARAMETER_MODES)}, not {hyperparameters!r}")
         if n_representers < 2 or n_innovations < 1 or n_starts < 1:
             raise ValueError("need n_representers >= 2, n_innovations >= 1, n_starts >= 1")
         self.bounds = b
@@ -228,8 +231,9 @@ class MultiFidelityEntropySearch:
             if h["y"] is None and h["fidelity"] == fidelity and np.allclose(h["u"], u, atol=1e-9):
                 h["y"] = float(y)
                 break
-        if self.hyperparameters == "fit" and len(self.told) % self.refit_every == 0:
-            self.gp.set_kernel(fit_hyperparameters(self.gp, self.prior_kernel))
+        if self.hyperparameters != "fixed" and len(self.told) % self.refit_every == 0:
+            self.gp.set_kernel(fit_hyperparameters(self.gp, self.prior_kernel,
+                                                   fit_error_std=self.hyperparameters == "fit"))
 
     def tell_refused(self, x: Any) -> None:
         """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic

@@ -11,7 +11,7 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
     [model]           lengthscale_fraction l/x_range (1/8), alpha (0.25), sigma_sim, sigma_error,
                       mean_sim, mean_error, noise_sim, noise_error (std; σ²_real = σ²_sim + σ²_ε),
                       representers (50),
-                      hyperparameters = "fixed" | "fit"
+                      hyperparameters = "fixed" | "fit" | "fit_lengthscales"
     [termination]     velocity v (0.9), threshold, min_iterations, max_iterations, min_real_trials (0):
                       the entropy criterion stops a study with a robot only after that many real trials
                       (capped at max_iterations and budget.max_real_trials)
@@ -277,8 +277,9 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     model = _parse_dataclass(Model, _table(data, "model"), "model", {
         "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
         "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_error": pos, "representers": posint})
-    if model.hyperparameters not in ("fixed", "fit"):
-        raise StudyError(f"model.hyperparameters must be 'fixed' or 'fit', not {model.hyperparameters!r}")
+    if model.hyperparameters not in ("fixed", "fit", "fit_lengthscales"):
+        raise StudyError("model.hyperparameters must be 'fixed', 'fit' or 'fit_lengthscales', "
+                         f"not {model.hyperparameters!r}")
     termination = _parse_dataclass(Termination, _table(data, "termination"), "termination", {
         "velocity": pos, "threshold": nonneg, "min_iterations": {"nonneg": True, "integer": True},
         "max_iterations": posint, "min_real_trials": {"nonneg": True, "integer": True}})

@@ -212,6 +212,17 @@ def test_hyperparameters_fit_refits_every_few_tells_and_keeps_asking():
     assert np.isfinite(s.gain)
 
 
+def test_fit_lengthscales_refits_and_keeps_the_configured_error_std():
+    opt = _opt(hyperparameters="fit_lengthscales", refit_every=5, sigma_sim=5.0, sigma_error=5.0)
+    for x, f, y in _tells(5):
+        opt.tell(x, f, y)
+    assert opt.gp.kernel is not opt.prior_kernel
+    assert opt.gp.kernel.k_sim.sigma > 5.0
+    assert opt.gp.kernel.k_err.sigma == pytest.approx(5.0, rel=1e-12)
+    with pytest.raises(ValueError, match="fit_lengthscales"):
+        _opt(hyperparameters="learned")
+
+
 def test_withdraw_undoes_an_ask_that_is_not_run():
     opt = _opt()
     for x, f, y in _tells():

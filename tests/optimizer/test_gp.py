@@ -66,3 +66,16 @@ def test_type_ii_fit_improves_the_marginal_likelihood():
         gp.add(xi, di, yi)
     fitted = fit_hyperparameters(gp, prior)
     assert gp.neg_log_marginal_likelihood(fitted) < gp.neg_log_marginal_likelihood(prior) - 1.0
+
+
+def test_a_fit_of_the_lengthscales_keeps_the_error_std_as_configured():
+    x, d, y = _data(40, seed=3)
+    prior = MultiFidelityKernel.build(2, 0.05, 0.25, 5.0, 3.0, 0.0, 0.0, 0.01, 0.05)
+    gp = MultiFidelityGP(prior, 2)
+    for xi, di, yi in zip(x, d, y):
+        gp.add(xi, di, yi)
+    both, lengthscales = fit_hyperparameters(gp, prior), fit_hyperparameters(gp, prior, fit_error_std=False)
+    assert abs(both.k_err.sigma - 3.0) > 0.1  # the full fit moves σ_ε on these data ...
+    assert lengthscales.k_err.sigma == pytest.approx(3.0, rel=1e-12)  # ... this one does not
+    assert not np.allclose(lengthscales.k_sim.lengthscales, prior.k_sim.lengthscales)
+    assert gp.neg_log_marginal_likelihood(lengthscales) < gp.neg_log_marginal_likelihood(prior) - 1.0
