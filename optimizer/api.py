@@ -127,7 +127,8 @@ class MultiFidelityEntropySearch:
         if "real" not in costs:
             raise ValueError("costs must include 'real': p_min lives on the real cost")
         if hyperparameters not in HYPERPARAMETER_MODES:
-            raise ValueError(f"hyperparameters must be one of {', '.join(HYPERPARAMETER_MODES)}, not {hyperparameters!r}")
+            raise ValueError(f"hyperparameters must be one of {', '.join(HYPERPARAMETER_MODES)}, "
+                             f"not {hyperparameters!r}")
         if n_representers < 2 or n_innovations < 1 or n_starts < 1:
             raise ValueError("need n_representers >= 2, n_innovations >= 1, n_starts >= 1")
         self.bounds = b
