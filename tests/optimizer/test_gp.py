@@ -58,22 +58,24 @@ def test_pending_points_shrink_variance_and_keep_the_mean():
     assert v1[0] < 0.01 * v0[0]  # a pending real point leaves (almost) no real variance there
 
 
-def test_type_ii_fit_improves_the_marginal_likelihood():
+def _gp_to_fit() -> tuple[MultiFidelityGP, MultiFidelityKernel]:
+    """40 two-fidelity points and a prior kernel far from them (lengthscale 0.05, σ_sim 5, σ_ε 3)."""
     x, d, y = _data(40, seed=3)
     prior = MultiFidelityKernel.build(2, 0.05, 0.25, 5.0, 3.0, 0.0, 0.0, 0.01, 0.05)
     gp = MultiFidelityGP(prior, 2)
     for xi, di, yi in zip(x, d, y):
         gp.add(xi, di, yi)
+    return gp, prior
+
+
+def test_type_ii_fit_improves_the_marginal_likelihood():
+    gp, prior = _gp_to_fit()
     fitted = fit_hyperparameters(gp, prior)
     assert gp.neg_log_marginal_likelihood(fitted) < gp.neg_log_marginal_likelihood(prior) - 1.0
 
 
 def test_a_fit_of_the_lengthscales_keeps_the_error_std_as_configured():
-    x, d, y = _data(40, seed=3)
-    prior = MultiFidelityKernel.build(2, 0.05, 0.25, 5.0, 3.0, 0.0, 0.0, 0.01, 0.05)
-    gp = MultiFidelityGP(prior, 2)
-    for xi, di, yi in zip(x, d, y):
-        gp.add(xi, di, yi)
+    gp, prior = _gp_to_fit()
     both, lengthscales = fit_hyperparameters(gp, prior), fit_hyperparameters(gp, prior, fit_error_std=False)
     assert abs(both.k_err.sigma - 3.0) > 0.1  # the full fit moves σ_ε on these data ...
     assert lengthscales.k_err.sigma == pytest.approx(3.0, rel=1e-12)  # ... this one does not
