@@ -34,31 +34,41 @@ def _present_goals(driver: Cm730Driver) -> np.ndarray:
     raise AssertionError("the fake robot's servos do not answer")
 
 
-def _lags(driver: Cm730Driver, base: float, steps: int = 3, lead: int = 8, gap: int = 16) -> list[int]:
+HOST_LATE_S = 0.006  # a host cycle whose write leaves later than this after its schedule (normally ≈ 3.3 ms,
+                     # after the bulk read's round trip) is late: this machine stalled the test's host
+
+
+def _lags(driver: Cm730Driver, base: float, steps: int = 3, lead: int = 8, gap: int = 16) -> list[tuple[int, bool]]:
     """Cycles from the write of a goal step to the read that first sees the servo move, for `steps` steps
-    in one run of host cycles scheduled from `base` (every CONTROL_DT). Steps are `gap` cycles apart, so
-    that the servo has settled (to < 1 tick) before the next."""
+    in one run of host cycles scheduled from `base` (every CONTROL_DT), each with whether the host was on
+    time (from the cycle before the step's to the read that saw it, every write left within HOST_LATE_S
+    of its schedule and no reply was lost). Steps are `gap` cycles apart, so that the servo has settled
+    (to < 1 tick) before the next."""
     goals = _present_goals(driver)
     gains = np.full(len(goals), reg.MX_DEFAULT_P_GAIN)
     i = driver.servo_ids.index(SERVO)
-    lags: list[int] = []
+    lags: list[tuple[int, bool]] = []
+    late: dict[int, bool] = {}  # cycle -> its write left late
     k, stepped_at, before, sign = 0, None, None, 1
     while len(lags) < steps and k < lead + steps * (gap + 4) + 20:
         _sleep_until(base + k * CONTROL_DT)
         reading = driver.read_cycle()
         if SERVO not in reading.positions:  # a reply lost to a late host cycle: this cycle tells nothing
+            late[k] = True
             driver.write_cycle(goals, gains)
             k += 1
             continue
         position = reading.positions[SERVO]
         if stepped_at is not None and sign * (position - before) >= 10:  # moving towards the new goal
-            lags.append(k - stepped_at)
+            host_on_time = not any(late.get(c, False) for c in range(stepped_at - 1, k))
+            lags.append((k - stepped_at, host_on_time))
             stepped_at = None
         if stepped_at is None and k >= lead + len(lags) * gap and len(lags) < steps:
             # a still servo, then a step of its goal (the next lap steps back)
             before, sign = position, 1 if len(lags) % 2 == 0 else -1
             goals[i] = position + sign * STEP_TICKS
             stepped_at = k
+        late[k] = time.monotonic() - (base + k * CONTROL_DT) > HOST_LATE_S
         driver.write_cycle(goals, gains)
         k += 1
     return lags
@@ -70,7 +80,7 @@ def test_a_goal_is_seen_one_cycle_later_in_every_phase(fake_robot_factory):
     try:
         driver.set_torque(True)
         time.sleep(0.1)
-        lags: dict[float, list[int]] = {}
+        lags: dict[float, list[tuple[int, bool]]] = {}
         base = time.monotonic() + 0.05
         for j in range(10):  # the host's phase against the fake robot's clock, in 1 ms steps
             phase = j * CONTROL_DT / 10
@@ -81,8 +91,11 @@ def test_a_goal_is_seen_one_cycle_later_in_every_phase(fake_robot_factory):
         driver.close()
     flat = [lag for v in lags.values() for lag in v]
     assert len(flat) == 30, lags
-    # one late host cycle (this machine is loaded) may cost one sample; a phase-dependent delay costs ≈ 10
-    assert sum(lag == 1 for lag in flat) >= 28, lags
+    # a host cycle that this machine stalls (its goals written when the next read is due) is seen late
+    # whatever the robot does: those samples are left out; a phase-dependent delay costs ≈ 10 of 30
+    on_time = [lag for lag, host_on_time in flat if host_on_time]
+    assert len(on_time) >= 20, f"the test's host was late in {30 - len(on_time)} of 30 samples: too loaded to tell"
+    assert sum(lag == 1 for lag in on_time) >= len(on_time) - 1, lags
 
 
 def test_the_physics_keeps_the_wall_clock_with_and_without_a_host(fake_robot_factory):
@@ -111,6 +124,7 @@ def test_the_physics_keeps_the_wall_clock_with_and_without_a_host(fake_robot_fac
         driver.close()
     out, _ = robot.proc.communicate(timeout=10)  # it exits by itself after --duration
     ticks, overruns = map(int, re.search(r"stopped: (\d+) ticks, (\d+) overruns", out).groups())
-    # the host's last goals delay the clock by half a period; a stall of the server's loop (this machine
-    # is loaded) skips periods, and it counts them
+    # 249 periods on the robot's own clock (a period is taken half a period after it is due); the grid's
+    # phase follows the host's by up to half a period; a stall of the server's loop (this machine is
+    # loaded) skips periods, and it counts them
     assert 247 <= ticks + overruns <= 251, out

@@ -16,9 +16,9 @@ bulk read's round trip, ≈ 30–45 % of walks) the robot answers a whole cycle 
 instead of the gap's 3, a robot that falls more often than the direct evaluation (`direct.py`), which
 ticks in step with the controller, says it does. Stepping on the command gives the real-time robot the
 direct path's timing in every phase, so the experiments' ground truth is the robot `simreal run` walks.
-The physics still keeps the wall clock: the host's goals come every 10 ms on its absolute schedule, and
-when they do not (no host, a late cycle, a slower host) the server steps on its own clock: 1.5 periods
-after a step on the host's goals, then every 10 ms until goals come again.
+The physics still keeps the wall clock: the periods lie on a 10 ms grid whose phase follows the host's,
+and when the host's goals do not come (no host, a late cycle, a slower host) the server steps on alone,
+half a period after the period was due (`physics_clock.py`).
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.
@@ -32,16 +32,13 @@ import time
 import tty
 from dataclasses import dataclass, field
 
-from simreal.workers.gait.plant import CONTROL_DT
 from simreal.workers.robot.emulated import EmulatedRobot
-
-
-HOST_WAIT_S = 1.5 * CONTROL_DT  # after a step on the host's goals, how long the next waits for the next goals
+from simreal.workers.robot.physics_clock import PhysicsClock
 
 
 @dataclass
 class ServerStats:
-    ticks: int = 0
+    ticks: int = 0  # physics periods stepped
     overruns: int = 0  # physics periods skipped: the loop stalled, or the physics was not done
     requests: int = 0
     bytes_in: int = 0
@@ -103,32 +100,24 @@ class FakeRobotServer:
         robot = self.robot
         remote = hasattr(robot.backend, "submit")  # physics in another process: do not wait for it
         start = time.monotonic()
-        next_tick, last_tick, on_command = start + CONTROL_DT, start, False
+        clock = PhysicsClock(start)
         goal_writes = robot.bus.goal_writes
         while not self.stop.is_set():
             now = time.monotonic()
             if duration is not None and now - start >= duration:
                 break
-            if now >= next_tick:
-                self._tick(remote)
-                if now - last_tick > HOST_WAIT_S + CONTROL_DT:  # the loop stalled: the periods it skipped
-                    self.stats.overruns += round((now - last_tick) / CONTROL_DT) - 1
-                last_tick = now
-                if on_command:
-                    next_tick = now + HOST_WAIT_S  # the host's next command steps the next period
-                    on_command = False
-                else:  # no command came: the robot's own clock, every period from here
-                    next_tick += CONTROL_DT
-                    if time.monotonic() > next_tick + CONTROL_DT:  # hopelessly late: skip, do not catch up
-                        next_tick = time.monotonic() + CONTROL_DT
+            if now >= clock.next_step():
+                self.stats.overruns += clock.step(now)  # periods a stall of this loop let pass
+                self._step(remote)
                 continue
             fds = [self.master] + ([robot.backend.fileno()] if remote and robot.backend.outstanding else [])
-            readable, _, _ = select.select(fds, [], [], max(0.0, next_tick - now))
+            readable, _, _ = select.select(fds, [], [], max(0.0, clock.next_step() - now))
             if remote and robot.backend.outstanding and robot.backend.fileno() in readable:
                 robot.complete(*robot.backend.result())
             if self.master in readable:
                 try:
                     data = os.read(self.master, 4096)
+                    arrived = time.monotonic()
                 except (BlockingIOError, InterruptedError):
                     continue
                 except OSError:  # EIO: nobody has the slave open; keep serving
@@ -136,20 +125,21 @@ class FakeRobotServer:
                     continue
                 if data:
                     self._answer(data)
-                if robot.bus.goal_writes != goal_writes:  # the host's goals for this cycle: step now
+                if robot.bus.goal_writes != goal_writes:  # the host's goals for this cycle: step on them
                     goal_writes = robot.bus.goal_writes
-                    # at most two periods in one: a command right after a clock tick (while the phase
-                    # locks, or after a late cycle) waits half a period
-                    next_tick, on_command = max(time.monotonic(), last_tick + CONTROL_DT / 2), True
+                    clock.command(arrived)
         return self.stats
 
-    def _tick(self, remote: bool) -> None:
+    def _step(self, remote: bool) -> None:
+        """One physics period: stepped here, or submitted to the physics process (skipped, and counted,
+        if that has not finished the last one)."""
         t0 = time.monotonic()
         robot = self.robot
         if not remote:
             robot.tick()
         elif robot.backend.outstanding is not None and not robot.backend.ready():
-            self.stats.overruns += 1  # the physics has not finished the last period: skip this one
+            self.stats.overruns += 1
+            return
         else:
             if robot.backend.outstanding is not None:  # finished, not yet collected by the select loop
                 robot.complete(*robot.backend.result())
