@@ -33,6 +33,9 @@ from simreal.workers.gait.plant import CONTROL_DT
 
 
 class PhysicsClock:
+    """The fake robot's schedule of physics periods, as the module docstring states it; its server calls
+    `command` when goals arrive, and `step` when `next_step()` has come."""
+
     def __init__(self, start: float, dt: float = CONTROL_DT) -> None:
         self.start = start
         self.dt = dt
