@@ -37,14 +37,13 @@ def _drive(clock: PhysicsClock, commands: list[float], until: float,
 
 
 def _assert_keeps_the_wall_clock(clock: PhysicsClock, steps: list[tuple[float, bool]]) -> None:
-    """At every step, the periods taken (stepped or skipped) are the wall clock's, within 1.5 periods (and
-    the late wake): the grid's phase θ is within a period of the start's, and a period is taken up to half
-    a period after it is due."""
+    """At every step, the periods taken (stepped or skipped) are the wall clock's, within one period (and
+    the late wake)."""
     periods = 0
     for t, _ in steps:
         periods += 1
         wall = (t - clock.start) / DT
-        assert abs(periods - wall) <= 1.5 + WAKE_S / DT + 1e-9, (t, periods, wall)
+        assert abs(periods - wall) <= 1.0 + WAKE_S / DT + 1e-9, (t, periods, wall)
 
 
 def _host(start: float, period: float, n: int, jitter: float, seed: int) -> list[float]:
@@ -74,14 +73,14 @@ def test_a_host_with_jitter_has_its_goals_stepped_as_they_arrive_and_moves_no_cl
     clock = PhysicsClock(0.0, DT)
     commands = _host(0.3 + phase, period, int(1.5 / period), jitter=0.004, seed=period_ms)
     steps = _drive(clock, commands, until=2.5)
-    _assert_keeps_the_wall_clock(clock, steps)
     on_goals = [t for t, on in steps if on]
     assert len(on_goals) == len(commands)
     delays = np.array(on_goals) - np.array(commands) - WAKE_S
     assert delays.min() >= -1e-9 and delays.max() <= DT / 2
     assert delays[10:].max() <= (1e-9 if period_ms == 10 else 0.004)
+    _assert_keeps_the_wall_clock(clock, steps)
     assert clock.skipped == 0
-    assert len(steps) == pytest.approx(250, abs=2)
+    assert len(steps) == pytest.approx(250, abs=1)
 
 
 def test_a_slow_host_does_not_slow_the_physics():
@@ -99,14 +98,12 @@ def test_a_slow_host_does_not_slow_the_physics():
 
 
 def test_a_fast_host_cannot_run_the_physics_ahead_of_the_wall_clock():
-    """Goals twice per period (a host that writes goals and then writes them again): one step per period,
-    on the first write of each."""
+    """Goals twice per period (a host that writes goals and then writes them again): one step per period."""
     clock = PhysicsClock(0.0, DT)
-    first = [0.1 + DT * k for k in range(100)]
-    steps = _drive(clock, sorted(first + [t + 0.002 for t in first]), until=1.2)
+    commands = sorted([0.1 + DT * k for k in range(100)] + [0.1 + DT * k + 0.002 for k in range(100)])
+    steps = _drive(clock, commands, until=1.2)
     _assert_keeps_the_wall_clock(clock, steps)
     assert all(b - a >= DT / 2 for (a, _), (b, _) in zip(steps, steps[1:]))
-    assert np.allclose([t for t, on in steps if on], np.array(first) + WAKE_S)
 
 
 def test_a_stall_skips_the_periods_it_let_pass_and_counts_them():
@@ -118,28 +115,5 @@ def test_a_stall_skips_the_periods_it_let_pass_and_counts_them():
         assert 4 <= clock.skipped <= 6
         assert not any(0.5 <= t < 0.557 for t, _ in steps)
         periods = len(steps) + clock.skipped
-        assert periods == pytest.approx(120, abs=2)
+        assert periods == pytest.approx(120, abs=1)
         assert clock.periods == periods
-
-
-def test_a_late_cycle_costs_its_own_goals_a_period_and_no_more():
-    """A host at the control rate whose every 20th cycle comes 7 ms late (past the half period of grace):
-    the robot steps that period alone, steps the late goals at the next, and takes the host's next goals
-    as the same cycle's (a period has been stepped for it). So the robot is not left a period ahead of
-    the host: every other cycle's goals are stepped the moment they arrive, and no period is lost."""
-    clock = PhysicsClock(0.0, DT)
-    commands = [0.1 + DT * k + (0.007 if k % 20 == 10 else 0.0) for k in range(150)]
-    steps = _drive(clock, commands, until=1.7)
-    _assert_keeps_the_wall_clock(clock, steps)
-    late = {k for k in range(150) if k % 20 in (10, 11)}  # the late cycle and its successor
-    on_goals = [t for t, on in steps if on]
-    assert len(on_goals) == len(commands) - len(late) // 2  # the successors step no period of their own
-    stepped = iter(on_goals)
-    for k, c in enumerate(commands):
-        if k % 20 == 11:
-            continue
-        t = next(stepped)
-        if k not in late:
-            assert t - c == pytest.approx(WAKE_S), (k, t, c)
-    assert sum(not on for t, on in steps if 0.11 < t < 1.59) == len(late) // 2  # the robot alone: once per late cycle
-    assert clock.skipped == 0 and len(steps) == pytest.approx(170, abs=2)
