@@ -48,7 +48,7 @@ def _lags(driver: Cm730Driver, base: float, steps: int = 3, lead: int = 8, gap: 
     gains = np.full(len(goals), reg.MX_DEFAULT_P_GAIN)
     i = driver.servo_ids.index(SERVO)
     lags: list[tuple[int, bool]] = []
-    late: dict[int, bool] = {}  # cycle -> its write left late
+    late: dict[int, bool] = {}  # cycle -> its write left late, or its reply was lost
     k, stepped_at, before, sign = 0, None, None, 1
     while len(lags) < steps and k < lead + steps * (gap + 4) + 20:
         _sleep_until(base + k * CONTROL_DT)

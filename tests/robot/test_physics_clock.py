@@ -37,8 +37,8 @@ def _drive(clock: PhysicsClock, commands: list[float], until: float,
 
 
 def _assert_keeps_the_wall_clock(clock: PhysicsClock, steps: list[tuple[float, bool]]) -> None:
-    """At every step, the periods taken (stepped or skipped) are the wall clock's, within one period (and
-    the late wake)."""
+    """At every step, the periods stepped are the wall clock's, within one period (and the late wake); the
+    cases that call this skip none."""
     periods = 0
     for t, _ in steps:
         periods += 1
