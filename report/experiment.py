@@ -57,6 +57,8 @@ class ExperimentConfig:
     overrides: tuple[str, ...] = ()  # study keys set for this experiment, "KEY=VALUE" as `simreal run --set`
     refine_evals: int = 0  # Nelder–Mead evaluations refining the real optimum on the robot (0: the grid's)
     refine_walks: int = 8  # walks per refinement evaluation (common seeds)
+    reuse: str | None = None  # an experiment folder whose MF-ES runs are replayed as far as they agree
+
 
     def real_budget(self, dim: int) -> int:
         return self.max_real if self.max_real is not None else (25 if dim <= 2 else 35)
@@ -243,8 +245,22 @@ def next_fidelity(method: str, told: int, told_real: int, max_sim: int | None,
     return sim_left, {} if told_real < real_limit else {"fidelity": "sim"}
 
 
+def recorded_trials(cfg: ExperimentConfig, method: str, seed: int) -> list[dict]:
+    """The trials of `cfg.reuse`'s cached run of this method and seed ([] without one)."""
+    if cfg.reuse is None:
+        return []
+    path = Path(cfg.reuse) / "runs" / f"{method}_{seed}.json"
+    return json.loads(path.read_text())["trials"] if path.is_file() else []
+
+
 def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
-    """One method with one seed: its trials, its recommendation after each trial, its final gains."""
+    """One method with one seed: its trials, its recommendation after each trial, its final gains.
+
+    With `cfg.reuse`, MF-ES's trials are taken from that folder's run of the same seed for as long as the
+    new run asks exactly the recorded point and fidelity: a trial's walks depend only on its index (their
+    seed) and its point, so the result is the one a fresh run gives, without walking again what a
+    run with another stopping rule or budget shares with it. The first reused trial of each fidelity is
+    walked again to check that (a changed robot or simulator is an error, not a silent mix)."""
     from simreal.optimizer.api import NoFeasiblePoint
     from simreal.optimizer.baselines import GreedyRandomSearch
     from simreal.optimizer.daemon import MAX_REFUSALS_IN_A_ROW  # the robot stands down after these, as there
@@ -258,12 +274,34 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
     trace: list[dict] = []
     rng_seed = 10_000 * (seed + 1)
 
-    def evaluate(kind: str, x: np.ndarray) -> dict:
+    recorded = recorded_trials(cfg, method, seed) if method == "mfes" and not prior.get("check") else []
+    checked: set[str] = set()  # fidelities whose reused walks were walked again
+    reused = 0  # the first `reused` trials are the recorded run's
+
+    def walk_trial(kind: str, x: np.ndarray) -> dict:
         params = dict(zip(names, map(float, x)))
         n = cfg.sim_repeats if kind == "sim" else 1
         rows = walks(kind, cfg.scenario, params, rng_seed + len(trials) * 10, n)
-        out = {"fidelity": kind, "x": [float(v) for v in x], "cost": float(np.mean([r["cost"] for r in rows])),
-               "fell": any(r["fell"] for r in rows)}
+        return {"fidelity": kind, "x": [float(v) for v in x], "cost": float(np.mean([r["cost"] for r in rows])),
+                "fell": any(r["fell"] for r in rows)}
+
+    def evaluate(kind: str, x: np.ndarray) -> dict:
+        nonlocal reused
+        i = len(trials)
+        rec = recorded[i] if i < len(recorded) and reused == i else None
+        if rec is not None and rec["fidelity"] == kind and rec["x"] == [float(v) for v in x]:
+            out = {k: rec[k] for k in ("fidelity", "x", "cost", "fell")}
+            if kind not in checked:
+                checked.add(kind)
+                fresh = walk_trial(kind, x)
+                if not (math.isclose(fresh["cost"], out["cost"], rel_tol=1e-9, abs_tol=1e-9)
+                        and fresh["fell"] == out["fell"]):
+                    raise RuntimeError(f"{cfg.reuse}: {method} seed {seed}'s trial {i} ({kind}) walks "
+                                       f"{fresh['cost']:.6g} now, {out['cost']:.6g} when recorded: the robot "
+                                       "or the simulator changed since, so its trials cannot be reused")
+            reused += 1
+        else:
+            out = walk_trial(kind, x)
         trials.append(out)
         return out
 
@@ -340,7 +378,7 @@ def run_method(job: tuple[str, ExperimentConfig, dict, dict, int]) -> dict:
             "real_trials": sum(t["fidelity"] == "real" for t in trials),
             "sim_trials": sum(t["fidelity"] == "sim" for t in trials),
             "real_falls": sum(t["fell"] for t in trials if t["fidelity"] == "real"),
-            "refused_by_check": refused,
+            "refused_by_check": refused, "reused_trials": reused,
             "sim_falls": sum(t["fell"] for t in trials if t["fidelity"] == "sim")}
 
 
@@ -423,7 +461,8 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
               "real_grid_argmin": real_grid["argmin"], "refined_optimum": refined,
               "evaluation": {k: v["summary"] | {"params": v["params"]} for k, v in evaluation.items() if k in sets},
               "runs": {f"{m}/{s}": {k: r.get(k) for k in ("real_trials", "sim_trials", "real_falls", "sim_falls",
-                                                          "stopped_by", "final", "refused_by_check")}
+                                                          "stopped_by", "final", "refused_by_check",
+                                                          "reused_trials")}
                        for (m, s), r in sorted(runs.items())}}
     result["targets"] = targets(result, runs, len(scenario.names))
     _write_json(out / "experiment.json", result)

@@ -38,6 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a key of the scenario's study for MF-ES, e.g. --set safety.confidence=3 "
                              "(repeatable; use a fresh --out: cached runs are not redone)")
+    parser.add_argument("--reuse", type=Path, default=None, metavar="DIR",
+                        help="take MF-ES's trials from DIR/runs/ (an earlier experiment with the same scenario "
+                             "and sizes) for as long as the new settings ask the same ones, e.g. with a lower "
+                             "entropy threshold or a larger budget; the first of each fidelity is walked "
+                             "again to check")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -64,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
     except (StudyError, ValueError) as exc:
         print(f"error: --set: {exc}", file=sys.stderr)
         return 2
+    if args.reuse is not None and not (args.reuse / "runs").is_dir():
+        print(f"error: --reuse: {args.reuse} has no runs/ folder", file=sys.stderr)
+        return 2
     grid = args.grid if args.grid is not None else (9 if args.scenario == "ankle2d" else 4)
     if grid < 2:
         print("error: --grid must be ≥ 2", file=sys.stderr)
@@ -75,7 +83,8 @@ def run(args: argparse.Namespace) -> int:
                            threshold=args.threshold, max_real=args.max_real, es_real_trials=args.es_real_trials,
                            random_trials=args.random_trials, eval_walks=args.walks,
                            jobs=args.jobs, methods=methods, overrides=tuple(args.set),
-                           refine_evals=max(0, args.refine), refine_walks=args.refine_walks)
+                           refine_evals=max(0, args.refine), refine_walks=args.refine_walks,
+                           reuse=str(args.reuse) if args.reuse is not None else None)
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
     result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
     print(json.dumps(result["targets"], indent=1))
