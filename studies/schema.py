@@ -277,8 +277,10 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     model = _parse_dataclass(Model, _table(data, "model"), "model", {
         "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
         "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_error": pos, "representers": posint})
-    if model.hyperparameters not in ("fixed", "fit", "fit_lengthscales"):
-        raise StudyError("model.hyperparameters must be 'fixed', 'fit' or 'fit_lengthscales', "
+    from simreal.optimizer.api import HYPERPARAMETER_MODES  # the optimizer's list, not a copy of it
+
+    if model.hyperparameters not in HYPERPARAMETER_MODES:
+        raise StudyError(f"model.hyperparameters must be one of {', '.join(map(repr, HYPERPARAMETER_MODES))}, "
                          f"not {model.hyperparameters!r}")
     termination = _parse_dataclass(Termination, _table(data, "termination"), "termination", {
         "velocity": pos, "threshold": nonneg, "min_iterations": {"nonneg": True, "integer": True},
