@@ -7,7 +7,10 @@ threshold θ is exactly the prefix of the recorded one up to the first t ≥ min
 F_t < θ and at least `min_real_trials` real trials told (`termination.should_stop`). Its recommendation
 there is the one the run recorded after t trials; `--walks N` walks it on the final-walk seeds.
 
-    python -m simreal.report.stop_replay DIR --threshold 0.03 [--walks 30]
+    python -m simreal.report.stop_replay DIR --threshold 0.03 [--min-real-trials 18] [--walks 30]
+
+A floor on the real trials (`--min-real-trials`, default the study's) replays a run that stops later than
+the recorded one only if the recorded run went on that far (e.g. one made with a lower threshold).
 
 DIR is an experiment's output folder (its experiment.json says how the runs were made).
 """
@@ -77,11 +80,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m simreal.report.stop_replay", description=__doc__.split("\n")[0])
     parser.add_argument("out", type=Path, help="an experiment's output folder")
     parser.add_argument("--threshold", type=float, required=True, help="the entropy threshold θ to replay")
+    parser.add_argument("--min-real-trials", type=int, default=None, metavar="N",
+                        help="the floor on real trials before the criterion may stop (default: the study's)")
     parser.add_argument("--walks", type=int, default=0, help="walk each stop's recommendation this often")
     args = parser.parse_args(argv)
     cfg = load_config(args.out)
     prior = load_prior(args.out, cfg)
-    min_real = prior.get("min_real_trials", 0)
+    min_real = prior.get("min_real_trials", 0) if args.min_real_trials is None else args.min_real_trials
     from simreal.workers.gait.scenarios import get_scenario
 
     names = get_scenario(cfg.scenario).names
@@ -102,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     for row, walked in zip(result, _pool_map(_walks_job, jobs, cfg.jobs) if jobs else []):
         row["walked"] = _summary(walked)
         print(f"seed {row['seed']}: walked {row['walked']['mean']:.2f} ± {row['walked']['ci95']:.2f}", flush=True)
-    path = args.out / f"stop_replay_{args.threshold:g}.json"
+    floor = "" if args.min_real_trials is None else f"_floor{args.min_real_trials}"
+    path = args.out / f"stop_replay_{args.threshold:g}{floor}.json"
     path.write_text(json.dumps(result, indent=1))
     print(f"results: {path}")
     return 0

@@ -43,6 +43,10 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     floor = first["prior"]["min_real_trials"]  # the study's 12, capped by this toy's budget of 1
     assert replayed[0]["reproduced"] == 3 and replayed[0]["stop"] == stop_point(rows, trace, 1e9, 1, floor)
     assert replayed[0]["real_trials"] == (trace[replayed[0]["stop"] - 1] if replayed[0]["stop"] else trace[-1])["real"]
+    # with the floor lifted, every F_t passes θ = 1e9 and the replay stops at min_iterations
+    assert replay_main([str(tmp_path), "--threshold", "1e9", "--min-real-trials", "0"]) == 0
+    unfloored = json.loads((tmp_path / "stop_replay_1e+09_floor0.json").read_text())
+    assert unfloored[0]["stop"] == stop_point(rows, trace, 1e9, 1, 0) == 1
 
     more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides, refine_evals=3, refine_walks=2)
     second = run_experiment(more, tmp_path, log=lambda _: None)
