@@ -59,7 +59,6 @@ class ExperimentConfig:
     refine_walks: int = 8  # walks per refinement evaluation (common seeds)
     reuse: str | None = None  # an experiment folder whose MF-ES runs are replayed as far as they agree
 
-
     def real_budget(self, dim: int) -> int:
         return self.max_real if self.max_real is not None else (25 if dim <= 2 else 35)
 
