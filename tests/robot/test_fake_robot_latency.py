@@ -125,6 +125,6 @@ def test_the_physics_keeps_the_wall_clock_with_and_without_a_host(fake_robot_fac
     out, _ = robot.proc.communicate(timeout=10)  # it exits by itself after --duration
     ticks, overruns = map(int, re.search(r"stopped: (\d+) ticks, (\d+) overruns", out).groups())
     # 249 periods on the robot's own clock (a period is taken half a period after it is due); the grid's
-    # phase follows the host's, within a period of the start's; a stall of the server's loop (this machine
-    # is loaded) skips periods, and it counts them
+    # phase follows the host's by up to half a period; a stall of the server's loop (this machine is
+    # loaded) skips periods, and it counts them
     assert 247 <= ticks + overruns <= 251, out
