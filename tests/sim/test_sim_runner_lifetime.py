@@ -2,6 +2,7 @@
 process mid-walk, and the pool's processes do not outlive a worker killed hard (SIGKILL) mid-walk."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -12,6 +13,7 @@ import time
 import pytest
 
 from simreal.broker.worker_loop import TrialFailed
+from simreal.workers.gait.scenarios import Scenario
 from simreal.workers.gait.sequence import MAX_PHASE_S, WalkSequence
 from simreal.workers.sim.trial import SimTrialRunner
 from simreal.workers.sim.worker import scenario_for_task
@@ -96,3 +98,38 @@ def test_the_pool_does_not_outlive_a_worker_killed_hard_midwalk():
         for pid in pool_pids:  # only the processes this test started
             if _alive(pid):
                 os.kill(pid, signal.SIGKILL)
+
+
+@dataclasses.dataclass(frozen=True)
+class _OneRepeatRaises(Scenario):
+    """ankle2d whose first repeat to start in a pool process raises (a marker file decides which)."""
+
+    marker: str = ""
+    parent: int = 0
+
+    def gait_config(self):
+        if os.getpid() != self.parent:
+            try:
+                os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                pass
+            else:
+                raise RuntimeError("this repeat raises")
+        return super().gait_config()
+
+
+def test_a_repeat_that_raises_ends_the_other_repeats_of_its_trial(tmp_path):
+    long = scenario_for_task({"scenario": "ankle2d", "sequence": {"on_spot_s": 250.0, "forward_s": 0.0}})
+    fields = {f.name: getattr(long, f.name) for f in dataclasses.fields(Scenario)}
+    scenario = _OneRepeatRaises(**fields, marker=str(tmp_path / "raised"), parent=os.getpid())
+    with SimTrialRunner(2) as runner:
+        pool_pids = [p.pid for p in runner._get_pool()._pool]
+        try:
+            with pytest.raises(RuntimeError, match="this repeat raises"):
+                runner.run(scenario, EXPERT, repeats=3, seed=0)
+            # the other repeats walked 250 s each; the next trial must not queue behind them
+            assert not any(_alive(p) for p in pool_pids), "the trial's other repeats walk on"
+            result = runner.run("ankle2d", EXPERT, repeats=2, seed=1)  # a fresh pool serves the next trial
+            assert result["repeats"] == 2 and not result["fell"]
+        finally:
+            runner._terminate()  # the pool this test started, whatever happened above

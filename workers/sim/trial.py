@@ -142,26 +142,36 @@ class SimTrialRunner:
                     if progress is not None:
                         progress(k + 1, len(seeds))
             else:
-                pool = self._get_pool()
-                pending = {k: pool.apply_async(_run_repeat, (sc, params, s, sim_config, False, trace))
-                           for k, s in enumerate(seeds)}
-                done, last = 0, time.monotonic()
-                while pending:
-                    if cancelled is not None and cancelled.is_set():
-                        self._terminate()  # stop the repeats still running: nobody wants them
-                        raise RuntimeError("cancelled")
-                    if time.monotonic() - last > self.repeat_timeout:
-                        self._terminate()
-                        raise RuntimeError(f"no repeat finished within {self.repeat_timeout:.0f} s "
-                                           "(a simulation process hung or died); the pool was restarted")
-                    for k in [k for k, r in pending.items() if r.ready()]:
-                        walks[k] = pending.pop(k).get()  # re-raises a repeat's exception here
-                        done, last = done + 1, time.monotonic()
-                        if progress is not None:
-                            progress(done, len(seeds))
-                    if pending:
-                        next(iter(pending.values())).wait(0.05)
+                self._run_in_pool(sc, params, seeds, sim_config, trace, walks, progress, cancelled)
         return aggregate(sc, params, walks, time.perf_counter() - t0)
+
+    def _run_in_pool(self, sc: Scenario, params: dict[str, float], seeds: list[int], sim_config, trace: bool,
+                     walks: list, progress: Callable[[int, int], None] | None,
+                     cancelled: threading.Event | None) -> None:
+        """Fill `walks` from the pool. A trial that ends early (cancel, timeout, a repeat that raised)
+        terminates the repeats still running: nobody wants them, and the next trial would queue behind."""
+        pool = self._get_pool()
+        pending = {k: pool.apply_async(_run_repeat, (sc, params, s, sim_config, False, trace))
+                   for k, s in enumerate(seeds)}
+        done, last = 0, time.monotonic()
+        try:
+            while pending:
+                if cancelled is not None and cancelled.is_set():
+                    raise RuntimeError("cancelled")
+                if time.monotonic() - last > self.repeat_timeout:
+                    raise RuntimeError(f"no repeat finished within {self.repeat_timeout:.0f} s "
+                                       "(a simulation process hung or died); the pool was restarted")
+                for k in [k for k, r in pending.items() if r.ready()]:
+                    walks[k] = pending.pop(k).get()  # re-raises a repeat's exception here
+                    done, last = done + 1, time.monotonic()
+                    if progress is not None:
+                        progress(done, len(seeds))
+                if pending:
+                    next(iter(pending.values())).wait(0.05)
+        except BaseException:
+            if pending:
+                self._terminate()
+            raise
 
     def _terminate(self) -> None:
         if self._pool is not None:
