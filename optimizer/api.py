@@ -165,7 +165,7 @@ class MultiFidelityEntropySearch:
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
         self._decisions = 0
-        self._last_termination_decision: int | None = None
+        self._termination_decisions: list[int] = []  # the ask behind each termination value, for withdraw()
 
     # ---- inputs -------------------------------------------------------------------------------
     def _to_unit(self, x: Any, what: str = "x") -> np.ndarray:
@@ -401,7 +401,7 @@ class MultiFidelityEntropySearch:
         )
         self._pending.append((u.copy(), chosen))
         filtered = self.termination.update(s.stop_value)
-        self._last_termination_decision = self._decisions
+        self._termination_decisions.append(self._decisions)
         self.history.append({"decision": self._decisions, "entropy": es.entropy, "delta_h": s.gain,
                              "stop_value": s.stop_value, "choice": choice,
                              "gain_per_cost": s.gain_per_cost, "filtered": filtered, "fidelity": chosen,
@@ -416,10 +416,10 @@ class MultiFidelityEntropySearch:
         if i is not None:
             del self._pending[i]
         self.history = [h for h in self.history if h["decision"] != s.decision]
-        if self._last_termination_decision == s.decision and self.termination.values:
-            self.termination.values.pop()
-            self.termination.filtered.pop()
-            self._last_termination_decision = None
+        if s.decision in self._termination_decisions:  # the latest ask or an earlier one
+            i = self._termination_decisions.index(s.decision)
+            del self._termination_decisions[i]
+            self.termination.forget(i)
 
     # ---- recommend and stop -------------------------------------------------------------------
     def recommend(self, max_fall_probability: float | None = None) -> tuple[np.ndarray, float, float]:

@@ -50,6 +50,16 @@ class EntropyTermination:
         self.filtered.append(f)
         return f
 
+    def forget(self, i: int) -> None:
+        """Drop the i-th recorded E[ΔH] (an ask that was not run); the filtered values after it are those
+        of the remaining sequence, the same numbers `update` would have given it."""
+        del self.values[i]
+        del self.filtered[i]
+        v = self.velocity
+        for k in range(i, len(self.values)):
+            prev = self.values[k - 1] if k else self.values[k]
+            self.filtered[k] = (1.0 - v) * prev + v * self.values[k]
+
     def should_stop(self, iterations: int, real_trials: int | None = None) -> bool:
         """iterations: told trials; real_trials: told real trials (None: a study without a robot)."""
         if iterations >= self.max_iterations:

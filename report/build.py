@@ -93,6 +93,11 @@ def write_report(run_dir: Path | str, walks: int = 10, evaluate: bool = True, jo
     fig_dir.mkdir(exist_ok=True)
     history = recommendation_history(run, checkpoints)
     rec = _recommendation(run, history)
+    if rec is not None:
+        from simreal.report.posterior import in_safe_set, rebuild
+
+        inside = in_safe_set(rebuild(run), [rec["params"][n] for n in run.names], run.study.max_fall_probability)
+        rec = {**rec, "in_safe_set": inside}  # None: the study has no safe set
     figures: dict[str, Path | None] = {}
     doc = Document(f"simreal report: {run.study.name}")
     if run.study.description:
@@ -102,16 +107,21 @@ def write_report(run_dir: Path | str, walks: int = 10, evaluate: bool = True, jo
     doc.heading("Posterior of the real cost")
     posts = posterior_figures(run, fig_dir)
     figures["posterior"] = posts[0] if posts else None
+    if figures["posterior"] is None:
+        doc.text("No trial is done yet: no posterior to plot.")
     doc.figure(figures["posterior"], "Posterior mean and std of J_real at the middle and the end of the run, and "
                "from the real trials alone (sim trials blue, real trials red)", run.run_dir)
     doc.heading("Entropy criterion")
     figures["entropy"] = entropy_figure(run, fig_dir)
     if figures["entropy"] is None:
-        doc.text("The ledger holds no decision records (`meta`): no entropy plot.")
+        doc.text("The ledger holds no trial of this study yet: no entropy plot." if not run.trials else
+                 "The ledger holds no decision records (`meta`): no entropy plot.")
     doc.figure(figures["entropy"], "E[ΔH] of each decision, raw and filtered, with the stopping point", run.run_dir)
     doc.heading("Trials and the recommendation over time")
     figures["costs"] = costs_figure(run, fig_dir)
     figures["recommendation"] = recommendation_figure(run, history, fig_dir)
+    if figures["costs"] is None:
+        doc.text("No trial is done yet: no costs and no recommendation to plot.")
     doc.figure(figures["costs"], "Cost of every trial by fidelity (× = fell)", run.run_dir)
     doc.figure(figures["recommendation"], "Predicted J_real at the recommendation after t results (with the "
                "evaluation: what the recommendation and the expert's gains walked, at the right)", run.run_dir)

@@ -22,7 +22,7 @@ from simreal.report.run_data import RunData, TrialRow
 def rebuild(run: RunData, upto: int | None = None, fidelities: tuple[str, ...] = ("sim", "real"),
             seed: int | None = None) -> MultiFidelityEntropySearch:
     """MF-ES told the first `upto` done trials (finish order) whose fidelity is in `fidelities`."""
-    seed = int(run.result.get("seed", 0)) if seed is None else seed
+    seed = run.seed if seed is None else seed
     opt = make_optimizer(run.study, seed)
     done = run.done if upto is None else run.done[:upto]
     for t in done:
@@ -87,7 +87,7 @@ def recommendation_history(run: RunData, checkpoints: int = 25) -> list[dict]:
     if not done:
         return []
     ts = sorted(set(np.linspace(1, len(done), min(checkpoints, len(done))).round().astype(int).tolist()))
-    opt = make_optimizer(run.study, int(run.result.get("seed", 0)))
+    opt = make_optimizer(run.study, run.seed)
     out, told = [], 0
     for t in ts:
         for trial in done[told:t]:
@@ -97,6 +97,20 @@ def recommendation_history(run: RunData, checkpoints: int = 25) -> list[dict]:
         out.append({"told": t, "real_told": sum(d.fidelity == "real" for d in done[:t]),
                     "x": [float(v) for v in x], "mean": mean, "std": std})
     return out
+
+
+def in_safe_set(opt: MultiFidelityEntropySearch, x, max_fall_probability: float | None) -> bool | None:
+    """Is x inside the robot's safe set of `opt`'s told data, fall gate included (or one of the safe starts
+    that pass the gate)? None without a safe set. `recommend()` keeps to that set while it holds a point and
+    otherwise takes the minimizer over the whole box: gains the robot was not allowed to walk."""
+    if opt.safety is None:
+        return None
+    u = opt._to_unit(x)[None, :]
+    feasible = opt._real_feasibility(max_fall_probability)
+    if feasible is not None and bool(feasible(u)[0]):
+        return True
+    seeds = opt._gated_seeds(max_fall_probability)
+    return bool(len(seeds) and np.any(np.all(np.abs(seeds - u) <= 1e-9, axis=1)))
 
 
 def trial_points(trials: list[TrialRow], run: RunData, fidelity: str) -> np.ndarray:

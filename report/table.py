@@ -12,15 +12,20 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
     """(quantity, value) rows: iterations, trials and falls by fidelity, the recommendation."""
     counts, falls = run.counts(), run.falls()
     done = run.done
-    rows = [("study", run.study.name),
-            ("stopped by", str(run.result.get("stopped_by", "— (no result.json: the run did not finish)"))),
-            ("iterations (results told)", str(len(done)))]
+    if run.result_note is not None:
+        stopped = f"— (not finished: {run.result_note})"
+    else:
+        stopped = str(run.result.get("stopped_by", "— (no result.json: the run did not finish)"))
+    rows = [("study", run.study.name), ("stopped by", stopped), ("iterations (results told)", str(len(done)))]
     for fid in ("sim", "real"):
         per = counts.get(fid, {})
         states = ", ".join(f"{k} {v}" for k, v in sorted(per.items()) if k != "done")
         rows.append((f"{fid} trials done", str(per.get("done", 0)) + (f" ({states})" if states else "")))
     for fid in ("sim", "real"):
         rows.append((f"falls in {fid} trials", str(falls.get(fid, 0))))
+    if run.no_cost:  # a damaged ledger: named, so that the counts above add up with the ledger's
+        rows.append(("done trials without a finite cost (not told)",
+                     f"{len(run.no_cost)}: " + ", ".join(t.trial_id for t in run.no_cost)))
     refused = run.result.get("refused_by_check")
     if refused is not None:  # kept by the daemon only (result.json), as the robot never walked them
         rows.append(("real candidates refused by the safety check", str(len(refused))))
@@ -35,6 +40,11 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
         rows.append(("recommended", gains))
         rows.append(("predicted J_real there", f"{recommendation['predicted_cost']:.4g} ± "
                                                 f"{recommendation['predicted_std']:.2g}"))
+        inside = recommendation.get("in_safe_set")
+        if inside is not None:
+            rows.append(("recommendation in the robot's safe set", "yes" if inside else
+                         "no: the safe set holds no point that passes the fall gate, so these are the minimizer "
+                         "over the whole box: gains the robot was not allowed to walk"))
     return rows
 
 
