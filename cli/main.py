@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 # (words, module, one-line help). Two words make a group: `simreal worker sim`.
@@ -56,13 +57,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _users_error(exc: BaseException) -> str | None:
+    """The `error: ...` text of an error the user can cause and fix, or None (a bug: keep its traceback).
+    A refusal or silence of the broker (simreal.broker.link.BrokerError), Zenoh refusing an endpoint or a
+    configuration (zenoh.ZError), a file or a device (OSError). The modules are loaded if such an error was
+    raised, so checking imports nothing."""
+    link, zenoh = sys.modules.get("simreal.broker.link"), sys.modules.get("zenoh")
+    if link is not None and isinstance(exc, link.BrokerError):
+        return str(exc)
+    if zenoh is not None and isinstance(exc, zenoh.ZError):
+        return f"Zenoh: {exc}"
+    if isinstance(exc, OSError):
+        return str(exc)
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    module = importlib.import_module(args._module)
+    """Run one subcommand. What a user can cause — a broker not running or gone, a path that does not exist,
+    a reader of stdout that went away (`| head`) — ends in one `error: ...` line, not a traceback."""
     try:
+        args = build_parser().parse_args(argv)
+        module = importlib.import_module(args._module)
         return int(module.run(args) or 0)
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # stdout's reader is gone: say nothing more there (also not at the interpreter's final flush)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141  # as a shell reports a command ended by SIGPIPE
+    except Exception as exc:  # noqa: BLE001 - only the user's errors below; anything else keeps its traceback
+        text = _users_error(exc)
+        if text is None:
+            raise
+        print(f"error: {text}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -156,13 +156,53 @@ def _wait_for(path: Path, proc: subprocess.Popen, timeout: float, stop: Callable
         time.sleep(0.05)
 
 
+def _wait_for_broker(proc: subprocess.Popen, log_path: Path, offset: int, connect: str, timeout: float,
+                     stop: Callable[[], bool]) -> None:
+    """Until the broker this run started says it is ready (its log, from `offset`). Nothing else of the run
+    may connect before: another broker already listening at `connect` (a `simreal broker`, another
+    `simreal run`) would answer them, and this run's study and workers would land in its ledger."""
+    from simreal.broker.processes import Stopped
+
+    ready = f"broker ready (pid {proc.pid})"
+    deadline = time.monotonic() + timeout
+    while True:
+        text = _read_from(log_path, offset)
+        if ready in text:
+            return
+        if proc.poll() is not None:
+            errors = [line for line in text.splitlines() if line.startswith("error: ")]
+            why = errors[-1][len("error: "):] if errors else f"it exited with {proc.returncode}"
+            if "Address already in use" in why:
+                why = (f"{connect} is in use (another `simreal broker` or `simreal run`?); "
+                       f"choose another --port")
+            raise RuntimeError(f"the run's broker did not start: {why} (see {log_path})")
+        if stop():
+            raise Stopped("stopped while waiting for the broker")
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the run's broker was not ready within {timeout} s (see {log_path})")
+        time.sleep(0.05)
+
+
+def _read_from(path: Path, offset: int) -> str:
+    try:
+        with open(path, "rb") as f:
+            f.seek(offset)
+            return f.read().decode(errors="replace")
+    except FileNotFoundError:
+        return ""
+
+
 def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Processes, connect: str,
                 stop: Callable[[], bool] = lambda: False) -> None:
     """Broker first, then the workers that the study needs. Ctrl-C meanwhile (`stop`): `Stopped`."""
     from simreal.broker.client import Client
     from simreal.broker.processes import wait_workers
 
-    procs.start("broker", "broker", ["broker", "--listen", connect, "--ledger", str(out / "ledger.sqlite")])
+    log_path = procs.logs / "broker.log"
+    start = log_path.stat().st_size if log_path.exists() else 0  # the log is appended to when resuming
+    broker = procs.start("broker", "broker",
+                         ["broker", "--listen", connect, "--ledger", str(out / "ledger.sqlite")])
+    _wait_for_broker(broker, log_path, start, connect, timeout=60.0, stop=stop)
     task = study.task
     sim_on, real_on = study.fidelities["sim"].enabled, study.fidelities["real"].enabled
     if task["kind"] == "function":

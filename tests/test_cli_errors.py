@@ -1,0 +1,78 @@
+"""What a user sees when a command cannot do its job: one `error: ...` line on stderr and a non-zero exit
+code, not a Python traceback (cli/main.py). Real processes; the broker endpoint is a free loopback port
+on which nothing listens."""
+import os
+import subprocess
+import sys
+
+from simreal.broker.processes import free_port
+
+SIMREAL = [sys.executable, "-m", "simreal.cli"]
+
+
+def _run(*args: str, **kwargs) -> subprocess.CompletedProcess:
+    return subprocess.run([*SIMREAL, *args], capture_output=True, text=True, timeout=120, **kwargs)
+
+
+def test_optimize_without_a_broker_is_an_error_line_not_a_traceback():
+    out = _run("optimize", "forrester", "--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "1")
+    assert out.returncode == 1, out
+    assert "Traceback" not in out.stderr, out.stderr
+    assert out.stderr.strip().splitlines()[-1].startswith("error: cannot open a Zenoh session to the broker"), \
+        out.stderr
+
+
+def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceback(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen([*SIMREAL, "worker", "function", "--function", "forrester",
+                             "--connect", f"tcp/127.0.0.1:{free_port()}"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(3.0)  # imported and retrying the session (a worker waits for its broker)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 1, err
+    assert "Traceback" not in err, err
+    assert err.strip().splitlines()[-1].startswith("error: cannot open a Zenoh session to the broker"), err
+
+
+def test_an_os_error_of_the_command_is_an_error_line(tmp_path):
+    link = tmp_path / "no_such_dir" / "tty"
+    out = _run("fake-robot", "--link", str(link), "--backend", "simple", "--duration", "1")
+    assert out.returncode == 1, out
+    assert "Traceback" not in out.stderr, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "No such file or directory" in last, out.stderr
+
+
+def test_a_closed_stdout_is_no_traceback(tmp_path):
+    """`simreal trials list ... | head`: the reader went away before the command wrote."""
+    from simreal.broker.ledger import Ledger
+
+    ledger = tmp_path / "ledger.sqlite"
+    Ledger(str(ledger)).close()  # an empty ledger: `trials list` prints "no trials"
+    read, write = os.pipe()
+    os.close(read)  # every write to `write` now fails with EPIPE
+    try:
+        proc = subprocess.run([*SIMREAL, "trials", "list", "--ledger", str(ledger)], stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=60)
+    finally:
+        os.close(write)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert "BrokenPipeError" not in proc.stderr, proc.stderr
+    assert proc.returncode != 0  # the output did not reach its reader
+
+
+def test_a_malformed_endpoint_is_an_error_line(tmp_path):
+    out = _run("broker", "--listen", "not-an-endpoint", "--ledger", str(tmp_path / "ledger.sqlite"))
+    assert out.returncode != 0, out
+    assert "Traceback" not in out.stderr, out.stderr
+    last = out.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: ") and "not-an-endpoint" in last, out.stderr
