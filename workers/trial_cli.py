@@ -75,6 +75,10 @@ def run(args: argparse.Namespace) -> int:
         try:
             result = run_real_trial(scenario=scenario, params=params, port=args.port, baud=args.baud,
                                     confirm=not args.no_confirm, seed=args.seed)
+        except EOFError:
+            print("simreal trial: stdin is closed: nobody can confirm that the robot stands ready "
+                  "(--no-confirm walks without asking); the robot did not move", file=sys.stderr)
+            return 1
         except Exception as exc:  # noqa: BLE001 - refused params, a link fault, an interrupt: say which
             print(f"simreal trial: real trial ended without a result: {type(exc).__name__}: {exc}",
                   file=sys.stderr)
@@ -82,8 +86,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         from simreal.workers.sim.trial import run_sim_trial
 
-        result = run_sim_trial(scenario, params, repeats=args.repeats, seed=args.seed, jobs=args.jobs,
-                               gui=args.gui, trace=bool(args.trace))
+        try:
+            result = run_sim_trial(scenario, params, repeats=args.repeats, seed=args.seed, jobs=args.jobs,
+                                   gui=args.gui, trace=bool(args.trace))
+        except RuntimeError as exc:  # no display for --gui, a simulation process that hung or died
+            print(f"simreal trial: {exc}", file=sys.stderr)
+            return 1
         if args.trace:
             traces = result.pop("traces")
             with open(args.trace, "w") as f:

@@ -69,8 +69,10 @@ class RobotWorker:
         self.in_prompt = True
         try:
             self.input_fn(prompt)
-        except EOFError:
-            raise KeyboardInterrupt from None  # no operator (stdin closed): stop rather than walk blind
+        except EOFError:  # no operator (stdin closed): stop rather than walk blind, and say why
+            self.say("stdin is closed: nobody can confirm that the robot stands ready, so the worker stops "
+                     "(--no-confirm walks without asking)")
+            raise KeyboardInterrupt from None
         finally:
             self.in_prompt = False
 
