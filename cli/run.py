@@ -229,8 +229,11 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
             fake = procs.start("fake-robot", "fake-robot", ["fake-robot", "--link", str(link), "--seed",
                                                              str(args.seed)])
             _wait_for(link, fake, timeout=60.0, stop=stop)
+            # the emulated robot walks what the study searches: its limits are the study's bounds (a real
+            # robot's worker keeps the scenario's box unless its operator sets --limit)
+            limits = [f"--limit={n}={lo!r}:{hi!r}" for n, (lo, hi) in study.bounds.items()]
             procs.start("robot", "robot", ["worker", "robot", "--port", str(link), "--connect", connect,
-                                           "--no-confirm", "--name", "robot"])
+                                           "--no-confirm", "--name", "robot", *limits])
     expected = (args.sim_workers if sim_on else 0) + int(real_on)
     with Client(connect, timeout=30.0) as client:
         wait_workers(client, expected, timeout=90.0, stop=stop)

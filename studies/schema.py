@@ -8,7 +8,9 @@ Sections (all but `name`, `[task]` and `[parameters]` optional):
                       WalkSequence's fields, finite, each phase 0–MAX_PHASE_S s); any further keys travel to the
                       workers with every trial
     [parameters]      NAME = [low, high]  (one per parameter of the scenario or function, all of them; low < high;
-                      bounds beyond the scenario's [0, x_max] are allowed: the worker warns)
+                      bounds beyond the scenario's [0, x_max] are allowed for the simulation; a robot
+                      worker walks only inside its own limits, the scenario's box unless its operator
+                      sets others: workers/robot/limits.py)
     [fidelities.sim]  cost = w_sim (10), repeats = N (3; at most MAX_REPEATS, the broker's limit), enabled = true
     [fidelities.real] cost = w_real (50), repeats = 1, enabled = true
     [model]           lengthscale_fraction l/x_range (1/8), alpha (0.25), sigma_sim, sigma_error,

@@ -37,7 +37,7 @@ def test_real_trials_complete_and_a_huge_gain_falls_into_the_safe_state(robot_cl
     rc = robot_cluster
     rc.start_broker()
     rc.start_fake()
-    rc.start_worker()
+    rc.start_worker("--limit", "ankle_tilt.p=0:40")  # the operator allows the gain that falls below
     with rc.client() as c:
         wait_workers(c, 1, fidelity="real")
         _study(c, "walk", SHORT)

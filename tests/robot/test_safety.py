@@ -43,6 +43,39 @@ def test_out_of_bounds_is_refused_and_nothing_reaches_the_servos(fake_robot_fact
     assert worker.needs_reset is None
 
 
+@pytest.mark.parametrize("limits, params, match", [
+    ({}, {"ankle_tilt.p": 1.8, "ankle_tilt.d": 0.0}, r"this robot's limit \[0.0, 1.5\]"),  # the scenario's box
+    ({"ankle_tilt.d": (0.0, 0.1)}, {"ankle_tilt.p": 0.5, "ankle_tilt.d": 0.15}, r"limit \[0.0, 0.1\]"),
+])
+def test_gains_inside_the_studys_bounds_but_outside_the_robots_limits_are_refused(fake_robot_factory, limits,
+                                                                                  params, match):
+    fake = fake_robot_factory("--backend", "simple")
+    worker = RobotWorker(str(fake.link), confirm=False, limits=limits)
+    ctx = _ctx(params)
+    ctx.bounds = {"ankle_tilt.p": (0.0, 40.0), "ankle_tilt.d": (0.0, 0.3)}  # a study that searches wider
+    with pytest.raises(TrialFailed, match=match):
+        worker.evaluate(ctx)
+    out = fake.stop()
+    assert re.search(r"\b0 requests\b", out), out  # not one packet arrived at the bus
+
+
+def test_a_limit_the_operator_widened_lets_the_gain_through(fake_robot_factory):
+    fake = fake_robot_factory()
+    worker = RobotWorker(str(fake.link), confirm=False, realtime=False, limits={"ankle_tilt.p": (0.0, 2.0)})
+    out = worker.evaluate(_walk_ctx({"ankle_tilt.p": 1.8, "ankle_tilt.d": 0.05}, on_spot_s=0.5, forward_s=0.5))
+    assert out["components"]["sim_seconds"] > 0.0  # it walked
+
+
+@pytest.mark.parametrize("text, match", [("ankle_tilt.p=0:x", "NAME=LO:HI"), ("ankle_tilt.p=2:1", "NAME=LO:HI"),
+                                         ("ankle_tilt.p=0:inf", "NAME=LO:HI"), ("knee.p=0:1", "no scenario")])
+def test_a_bad_limit_is_refused_at_start(text, match):
+    from simreal.workers.robot.limits import parse_limit
+
+    with pytest.raises(ValueError, match=match):
+        parse_limit(text)
+    assert parse_limit("ankle_tilt.p=0:2.5") == ("ankle_tilt.p", (0.0, 2.5))
+
+
 def test_a_worker_stopped_before_the_walk_hands_the_trial_back_and_nothing_moves(fake_robot_factory):
     from simreal.broker.worker_loop import TrialNotStarted
 
@@ -179,7 +212,8 @@ def _walk_ctx(params: dict, on_spot_s: float = 1.0, forward_s: float = 1.0) -> T
 def test_after_a_fall_the_worker_asks_for_a_reset_before_the_next_trial(fake_robot_factory):
     fake = fake_robot_factory()
     prompts: list[str] = []
-    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False)
+    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False,
+                         limits={"ankle_tilt.p": (0.0, 40.0)})  # the operator allows a gain that falls
     worker.on_ready()
     out = worker.evaluate(_walk_ctx({"ankle_tilt.p": 30.0, "ankle_tilt.d": 0.0}))
     assert out["fell"] and out["components"]["safe_state_reached"] == 1.0
@@ -234,3 +268,10 @@ def test_a_second_signal_during_the_safe_stop_ends_it_where_it_is(fake_robot_fac
         assert driver.read(13, 24, 1) == b"\x01"  # torque still on: the servos hold the last goal
     finally:
         driver.close()
+
+
+def test_the_robot_worker_command_refuses_a_bad_limit(capsys):
+    from simreal.cli.main import main
+
+    assert main(["worker", "robot", "--port", "/nonexistent", "--limit", "ankle_tilt.p=1"]) == 2
+    assert "error: --limit 'ankle_tilt.p=1'" in capsys.readouterr().err

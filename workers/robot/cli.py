@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="CM730 register map (default: the robot's custom firmware)")
     parser.add_argument("--no-realtime", action="store_true",
                         help="walk without SCHED_FIFO (the 100 Hz cycle then follows the machine's load)")
+    parser.add_argument("--limit", action="append", default=[], metavar="NAME=LO:HI",
+                        help="this robot's limit for a gain (repeatable); a real trial outside it is refused "
+                        "before anything moves, whatever the study's bounds (default: the scenario's box)")
     parser.add_argument("--name", help="worker name (default real-<host>-<pid>)")
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
     parser.add_argument("--log-level", default="WARNING")
@@ -34,11 +37,18 @@ def run(args: argparse.Namespace) -> int:
     from simreal.workers.robot.realtime import BACKGROUND_PRIORITY, enter_realtime
     from simreal.workers.robot.worker import RobotWorker
 
+    from simreal.workers.robot.limits import describe, parse_limit
+
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        limits = dict(parse_limit(text) for text in args.limit)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     worker = RobotWorker(args.port, args.baud, confirm=not args.no_confirm, safe_state=args.safe_state,
                          cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True),
-                         realtime=not args.no_realtime)
+                         realtime=not args.no_realtime, limits=limits)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: worker.on_signal(signum))
     if not args.no_realtime:
@@ -49,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         # real trials of `simreal run` with 2 sim workers.
         enter_realtime(BACKGROUND_PRIORITY)
     print(f"robot worker on {args.port} (safe state {args.safe_state}"
-          f"{', no confirmation' if args.no_confirm else ''})", flush=True)
+          f"{', no confirmation' if args.no_confirm else ''}; {describe(limits)})", flush=True)
     try:
         serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config,
               worker_name=args.name, on_ready=worker.on_ready, stop=worker.stop, max_trials=args.max_trials)

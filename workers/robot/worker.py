@@ -2,7 +2,8 @@
 
 `RobotWorker.evaluate(ctx)` is the `serve(fidelity="real", ...)` callback; `on_ready()` runs before each
 pull. The safety rules (issue 5):
-- out-of-bounds parameters are refused (TrialFailed) before the port is opened;
+- out-of-bounds parameters are refused (TrialFailed) before the port is opened: outside the study's bounds
+  or outside this robot's limits (the scenario's box unless the operator set others: limits.py);
 - before each trial the operator confirms (Enter) that the robot stands ready, unless confirm=False; the
   confirmation holds until a trial runs (the pulls in between, while the optimizer decides, come back
   empty and ask nothing); after a fall or a fault the prompt asks for a reset first; while the port is
@@ -20,6 +21,7 @@ import threading
 from collections.abc import Callable
 
 from simreal.workers.robot import registers as reg
+from simreal.workers.robot.limits import check_limits, robot_limits
 from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInterrupted, check_bounds, walk_real
 
 
@@ -27,9 +29,10 @@ class RobotWorker:
     def __init__(self, port: str, baud: int = 1_000_000, confirm: bool = True, safe_state: str = "crouch",
                  cm_map: reg.Cm730Map = reg.CUSTOM_CM730, input_fn: Callable[[str], str] = input,
                  say: Callable[[str], None] = print, stop: threading.Event | None = None,
-                 realtime: bool = True) -> None:
+                 realtime: bool = True, limits: dict[str, tuple[float, float]] | None = None) -> None:
         self.port, self.baud, self.confirm, self.safe_state, self.cm_map = port, baud, confirm, safe_state, cm_map
         self.input_fn, self.say, self.realtime = input_fn, say, realtime
+        self.limits = dict(limits or {})  # the operator's --limit; other parameters: the scenario's box
         self.stop = stop or threading.Event()
         self.interrupt = threading.Event()  # set by a signal during a trial
         self.interrupt_reason = "interrupted"
@@ -81,8 +84,10 @@ class RobotWorker:
         from simreal.workers.sim.worker import scenario_for_task  # the same task format as the sim worker
 
         scenario = scenario_for_task(ctx.task or {}, "ankle2d")
+        limits = robot_limits(scenario, self.limits)
         try:
             params = check_bounds(scenario.validate(ctx.params), ctx.bounds or scenario.bounds)
+            params = check_limits(params, limits)
         except (ParamsRefused, ValueError) as exc:
             raise TrialFailed(f"refused: {exc}") from None
         stop_walk = _Either(self.interrupt, ctx.cancelled)
@@ -94,7 +99,7 @@ class RobotWorker:
         try:
             out = walk_real(scenario, params, self.port, self.baud, ctx.seed, self.safe_state, stop_walk,
                             progress=lambda f: ctx.progress(f, "walking"), cm_map=self.cm_map,
-                            bounds=ctx.bounds or scenario.bounds, realtime=self.realtime)
+                            bounds=limits, realtime=self.realtime)
         except PlantInterrupted as exc:
             self.needs_reset = "the last trial was interrupted"
             reason = self.interrupt_reason if self.interrupt.is_set() else "cancelled by the broker"
