@@ -31,6 +31,11 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    MAX_REFUSALS_IN_A_ROW refusals with no result in between the robot waits as if no real point were safe.
    Refusals are kept in result.json, not in the ledger (no trial ran): a restarted daemon does not know
    them and checks whatever it asks again (with other seeds: a refused point may pass a second check);
+   A real trial the robot worker refused before it moved (outside the robot's own limits, which may be
+   narrower than the study's bounds: workers/robot/limits.py) is failed in the ledger; it is told as
+   refused too (the safe set keeps a ball around it out, so the next ask does not come back to it), and
+   after MAX_REFUSALS_IN_A_ROW such refusals with no real trial done in between the robot waits as if no
+   real point were safe. A restart reads these from the ledger.
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 
@@ -168,6 +173,7 @@ class OptimizerDaemon:
     check: Any = None  # the pre-trial SimSafetyCheck; None: from the study's [safety.check], if any
     _refused: list[dict[str, Any]] = field(init=False, default_factory=list)
     _refused_streak: tuple[int, int] = field(init=False, default=(0, 0))  # (told count, refusals since)
+    _robot_refusals: int = field(init=False, default=0)  # real trials the robot refused since one was done
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -209,6 +215,13 @@ class OptimizerDaemon:
         for record in records:  # failed or abandoned: no value will come; its budget is not spent
             if record.state not in PENDING_STATES and record.state != "done":
                 self._handled[record.trial_id] = record.finish_seq
+        real = sorted((r for r in records if r.fidelity == "real" and r.state in ("done", "failed")),
+                      key=lambda r: r.finish_seq)
+        for record in real:  # the robot's refusals, as handle_finished counts them
+            if record.state == "done":
+                self._robot_refusals = 0
+            elif record.refused_by_worker:
+                self._robot_refused(record)
         if records:
             log.info("rebuilt %s from the ledger: %d told, %d pending", self.study.name, len(self.opt.told),
                      len(self._pending))
@@ -263,6 +276,8 @@ class OptimizerDaemon:
         self._pending.pop(record.trial_id, None)
         self._interrupted.discard(record.trial_id)
         self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))  # drops its pending point
+        if record.fidelity == "real":
+            self._robot_refusals = 0
         self._falls[record.fidelity] += int(bool(record.fell))
         self._told_times.append(time.monotonic())
         self._recommendation = None
@@ -294,6 +309,13 @@ class OptimizerDaemon:
                 del self._pending[record.trial_id]
                 self.opt.forget_pending(x, record.fidelity)
             log.warning("trial %s %s: %s", record.trial_id, record.state, "; ".join(record.reasons) or "-")
+            if record.fidelity == "real" and record.refused_by_worker:
+                self._robot_refused(record)
+
+    def _robot_refused(self, record: Any) -> None:
+        """The robot worker refused a real trial before it moved: the safe set keeps the point out."""
+        self.opt.tell_refused(self._x(record.params))
+        self._robot_refusals += 1
 
     # ------------------------------------------------------------------ decisions
     def _budget_left(self, fidelity: str) -> bool:
@@ -423,7 +445,15 @@ class OptimizerDaemon:
 
     def _check_gave_up(self) -> bool:
         """MAX_REFUSALS_IN_A_ROW real candidates refused since the last told trial: the robot waits as if no
-        real point were safe (`stop_reason` may end the study), until a result changes the models."""
+        real point were safe (`stop_reason` may end the study), until a result changes the models. The same
+        for real trials the robot itself refused since the last one it walked: its limits do not change
+        with the models."""
+        if self._robot_refusals >= MAX_REFUSALS_IN_A_ROW:
+            self._no_safe_real()
+            self._robot_waiting = (f"the robot refused the last {self._robot_refusals} real trials (outside its "
+                                   "limits: widen them with `simreal worker robot --limit`, or narrow the "
+                                   "study's bounds)")
+            return True
         told, n = self._refused_streak
         if told == len(self.opt.told) and n >= MAX_REFUSALS_IN_A_ROW:
             self._no_safe_real()

@@ -6,6 +6,11 @@ from typing import Any
 
 from simreal.protocol.messages import FINISHED_STATES
 
+# A worker's failure reason that starts so means the worker refused the trial's parameters before anything
+# ran (the robot worker: outside the study's bounds or its own limits); the broker files it as
+# "attempt N on WORKER: <reason>".
+REFUSED_PREFIX = "refused: "
+
 
 @dataclass(frozen=True)
 class TrialRecord:
@@ -31,6 +36,12 @@ class TrialRecord:
     finish_seq: int = 0
     duration: float | None = None
     meta: dict[str, Any] | None = None  # the submitter's notes, e.g. the optimizer's decision
+
+    @property
+    def refused_by_worker(self) -> bool:
+        """Failed because its last attempt's worker refused the parameters (nothing ran)."""
+        return self.state == "failed" and bool(self.reasons) and \
+            self.reasons[-1].split(": ", 1)[-1].startswith(REFUSED_PREFIX)
 
     @property
     def is_finished(self) -> bool:

@@ -372,3 +372,47 @@ def test_a_restart_keeps_a_trial_running_where_a_done_one_walked(broker, tmp_pat
             assert [(x.tolist(), f) for x, f in daemon.opt.pending] == [([0.4], "real")], "the pending one was lost"
             assert list(daemon._pending) == [again]
         assert _state(restarted) == _state(ran_through)
+
+
+# ---------------------------------------------------------------------------------------- the robot refuses
+def _refusing_robot(connect: str) -> None:
+    """A real-fidelity worker (a process of its own, spawn) that refuses every trial before it moves, as the
+    robot worker does with gains outside its limits. SIGTERM ends it and closes its session."""
+    import threading
+
+    from simreal.broker.worker_loop import serve
+    from simreal.protocol.records import REFUSED_PREFIX
+
+    stop_event = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop_event.set())
+
+    def evaluate(ctx: TrialContext) -> dict:
+        raise TrialFailed(f"{REFUSED_PREFIX}parameter x1 = {ctx.params['x1']} outside this robot's limit")
+
+    serve("real", evaluate, connect=connect, worker_name="robot", stop=stop_event)
+
+
+def test_a_robot_that_refuses_its_trials_stands_down_and_a_restart_agrees(broker, tmp_path):
+    # Study bounds wider than the robot's limits: every real trial is refused (failed, nothing moved). The
+    # daemon must not ask the robot for ever: after MAX_REFUSALS_IN_A_ROW it waits as if no real point were
+    # safe, and with no simulation left the study ends.
+    study = load_study(_robot_only(tmp_path, "refusing"))
+    proc = multiprocessing.get_context("spawn").Process(target=_refusing_robot, args=(broker["endpoint"],))
+    proc.start()
+    broker["spawned"].append(proc)
+    deadline = time.monotonic() + 180
+    with Client(broker["endpoint"], timeout=20.0) as client:
+        wait_workers(client, 1)
+        daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out")
+        result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
+        assert result["stopped_by"] == "no safe real candidate and no simulation left", result
+        trials = client.trials(study=study.name)
+        assert len(trials) == MAX_REFUSALS_IN_A_ROW, [t.state for t in trials]
+        assert all(t.state == "failed" and t.refused_by_worker for t in trials)
+        assert len(daemon.opt.refused) == MAX_REFUSALS_IN_A_ROW  # each one kept out of the safe set
+        assert "the robot refused the last" in (daemon._robot_waiting or "")
+
+        restarted = OptimizerDaemon(study, client, seed=0)
+        restarted.rebuild()
+        assert restarted._robot_refusals == MAX_REFUSALS_IN_A_ROW and len(restarted.opt.refused) == len(trials)
+        assert restarted.stop_reason() is None and restarted._check_gave_up()  # it does not ask the robot again

@@ -20,6 +20,7 @@ import os
 import threading
 from collections.abc import Callable
 
+from simreal.protocol.records import REFUSED_PREFIX
 from simreal.workers.robot import registers as reg
 from simreal.workers.robot.limits import check_limits, robot_limits
 from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInterrupted, check_bounds, walk_real
@@ -89,7 +90,7 @@ class RobotWorker:
             params = check_bounds(scenario.validate(ctx.params), ctx.bounds or scenario.bounds)
             params = check_limits(params, limits)
         except (ParamsRefused, ValueError) as exc:
-            raise TrialFailed(f"refused: {exc}") from None
+            raise TrialFailed(f"{REFUSED_PREFIX}{exc}") from None
         stop_walk = _Either(self.interrupt, ctx.cancelled)
         self.in_trial = True  # from here a signal interrupts the walk (on_signal); before, it set only `stop`:
         if self.stop.is_set():  # nothing has moved, so the trial goes back to the queue, not to an operator
