@@ -5,8 +5,9 @@
 blocks and serves trials one at a time. It holds a liveliness token `simreal/alive/<fidelity>/<name>`,
 sends a heartbeat every `heartbeat` seconds while a trial runs (extending the attempt's lease, carrying
 `ctx.progress(...)`), and re-delivers each result or failure until the broker answers it, so a broker
-restart loses nothing (once stopped, it tries for a short time only). A trial received after `stop` was
-set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next worker. When
+restart loses nothing (once stopped, it tries for a short time only: a sim result once more, a real
+trial's result for up to REAL_RESULT_PATIENCE seconds, since the robot walked it). A trial received after
+`stop` was set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next worker. When
 the broker says the attempt is no longer wanted (requeued elsewhere, abandoned) `ctx.cancelled` is set;
 `evaluate` may stop early, and whatever it returns is ignored by the broker if another attempt won. A
 second robot worker is refused: `WorkerRefused`.
@@ -27,6 +28,12 @@ from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, valid
 
 log = logging.getLogger("simreal.worker")
 RELEASE_REASON = "the worker was stopped before it started the trial"
+# Seconds a stopped worker keeps re-delivering the result of a real trial that the broker has not answered
+# (it is restarting, or the network is down): the robot walked it, and a result given up here is a trial
+# the ledger calls `interrupted` and an operator has the robot walk again. A sim result is given up at once.
+# Below the 15 s `simreal run` gives its robot worker to stop (cli/run.py STOP_TIMEOUT): where the broker is
+# gone for good, the worker still exits by itself rather than being killed.
+REAL_RESULT_PATIENCE = 10.0
 
 
 class TrialFailed(Exception):
@@ -142,9 +149,10 @@ class _Worker:
                 ctx.cancelled.set()
 
     def _deliver(self, op: str, fields: dict, patience: float = 0.0) -> None:
-        """Re-deliver until the broker answers; once `stop` is set, for `patience` more seconds at most."""
+        """Re-deliver until the broker answers; once `stop` is set, for `patience` more seconds at most
+        (counted from when this sees the stop, however long the broker was gone before)."""
         delay = 0.05
-        deadline = time.monotonic() + patience
+        deadline: float | None = None
         while True:
             try:
                 reply = self._call(op, fields)
@@ -153,9 +161,15 @@ class _Worker:
                 return
             if reply is not None:
                 return
-            if self.stop.is_set() and time.monotonic() >= deadline:
-                log.warning("stopping with the %s of trial %s undelivered", op, fields["trial_id"])
-                return
+            if self.stop.is_set():
+                if deadline is None:
+                    deadline = time.monotonic() + patience
+                    if patience > 0:
+                        log.warning("stopping: the broker does not answer; delivering the %s of trial %s for up "
+                                    "to %.0f s more", op, fields["trial_id"], patience)
+                if time.monotonic() >= deadline:
+                    log.warning("stopping with the %s of trial %s undelivered", op, fields["trial_id"])
+                    return
             time.sleep(delay)
             delay = min(delay * 1.5, 0.5)
 
@@ -211,7 +225,9 @@ class _Worker:
                     log.info("stopping: releasing trial %s attempt %d unstarted", a["trial_id"], a["attempt"])
                     self._deliver(op, fields, patience=min(5.0, a["lease"]))
                     break
-                self._deliver(op, fields)
+                # a stopped worker gives a real trial's walked result more time than a simulation's
+                self._deliver(op, fields, patience=REAL_RESULT_PATIENCE if op == "result" and self.fidelity == "real"
+                              else 0.0)
                 served += 1
         finally:
             self._done.set()

@@ -211,6 +211,10 @@ class OptimizerDaemon:
             if record.state == "interrupted":
                 self._handled[record.trial_id] = record.finish_seq
                 self._interrupted.add(record.trial_id)
+                # said at every start, not only when it happened: a restarted daemon's log is where an
+                # operator looks, and the robot gets no trial until someone decides
+                log.warning("trial %s (%s) is interrupted: waiting for `simreal trials retry|abandon %s`",
+                            record.trial_id, record.fidelity, record.trial_id)
             self._add_pending(record)
         for record in records:  # failed or abandoned: no value will come; its budget is not spent
             if record.state not in PENDING_STATES and record.state != "done":

@@ -1,13 +1,23 @@
-"""`simreal optimize STUDY`: the optimizer daemon for one study, against a running broker."""
+"""`simreal optimize STUDY`: the optimizer daemon for one study, against a running broker.
+
+The broker may go away mid-study (killed, restarted on its ledger, its host rebooted): the daemon then
+waits for it as the workers do, as long as it takes, and goes on from the ledger — a fresh
+`OptimizerDaemon` rebuilt from it, the documented restart path — instead of ending with "no reply from
+the broker" after `--timeout` seconds. `--timeout` bounds each request and the first connection only.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import logging
 import sys
+import threading
 from pathlib import Path
 
 from simreal.broker.common_cli import add_connection, stop_on_signals
+
+log = logging.getLogger("simreal.optimizer.daemon")
+RETRY_S = 1.0  # between two looks for a broker that stopped answering
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -22,7 +32,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.client import Client
-    from simreal.optimizer.daemon import OptimizerDaemon
     from simreal.optimizer.threads import limit_blas_threads
     from simreal.studies import StudyError, load_study
 
@@ -36,7 +45,34 @@ def run(args: argparse.Namespace) -> int:
     limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
-        daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=args.out, sequential=args.sequential)
-        result = daemon.run(stop_requested=stop.is_set)
+        result = run_through_broker_restarts(study, client, stop, seed=args.seed, out_dir=args.out,
+                                             sequential=args.sequential)
     print(json.dumps(result, indent=2))
     return 0
+
+
+def run_through_broker_restarts(study, client, stop: threading.Event, **options) -> dict:
+    """`OptimizerDaemon(study, client, **options).run()`; when the broker stops answering mid-study, wait
+    for it (until `stop`), then run a fresh daemon rebuilt from the ledger. A daemon that lost the broker
+    midway through a decision may hold an ask that was never submitted (or submitted without its reply):
+    only the ledger says which, so the daemon is rebuilt rather than continued. Stopped while the broker
+    is gone: BrokerUnavailable, as before."""
+    from simreal.broker.client import BrokerUnavailable
+    from simreal.optimizer.daemon import OptimizerDaemon
+
+    while True:
+        daemon = OptimizerDaemon(study, client, **options)
+        try:
+            return daemon.run(stop_requested=stop.is_set)
+        except BrokerUnavailable as exc:
+            if stop.is_set():
+                raise
+            log.warning("the broker stopped answering (%s); waiting for it, then going on from its ledger", exc)
+        while True:
+            try:
+                client.status()
+                break
+            except BrokerUnavailable:
+                if stop.wait(RETRY_S):
+                    raise
+        log.warning("the broker answers again: rebuilding %s from its ledger", study.name)
