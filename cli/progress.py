@@ -59,9 +59,12 @@ def one_line(snap: Snapshot) -> str:
     rec = snap.recommendation
     best = "" if not rec else " best " + ",".join(f"{v:.3g}" for v in rec["params"].values()) + \
         f" J≈{rec['predicted_cost']:.4g}"
+    # an interrupted real trial holds the robot until an operator decides: the one line must say so
+    operator = f" real interrupted {real['interrupted']}: {snap.robot_waiting or ''}" if real.get("interrupted") \
+        else ""
     return (f"[{_duration(snap.elapsed_s)}] it {snap.told} sim {sim.get('done', 0)}+{sim.get('running', 0)} "
             f"real {real.get('done', 0)}+{real.get('running', 0)} falls {snap.falls.get('sim', 0)}/"
-            f"{snap.falls.get('real', 0)} ΔH~{_num(snap.filtered, '.3g')}{best}"
+            f"{snap.falls.get('real', 0)} ΔH~{_num(snap.filtered, '.3g')}{best}{operator}"
             + (f" stopped: {snap.stopped_by}" if snap.stopped_by else ""))
 
 

@@ -32,6 +32,7 @@ log = logging.getLogger("simreal.run")
 SIM_NICE = 10  # the sim workers' niceness next to the robot's loops: a tenth of a normal process's CPU share
 STOP_TIMEOUT = {"robot": 15.0}  # seconds from SIGTERM to SIGKILL; the robot's safe stop takes longest
 DEFAULT_STOP_TIMEOUT = 5.0
+MAX_SIM_RESTARTS = 3  # a simulation worker that died is started again this often per worker, then the run stops
 RUN_FILE = "run.json"  # besides study.toml, what a resume needs: the seed and the schedule
 DEFAULTS: dict[str, Any] = {"seed": 0, "sequential": False, "sim_workers": 2, "jobs": 1, "function_delay": [0.2, 1.0]}
 
@@ -115,25 +116,40 @@ class Processes:
     def __init__(self, logs: Path) -> None:
         self.logs = logs
         self.groups: list[tuple[str, list[subprocess.Popen]]] = []
+        self.started: dict[int, tuple[str, str, list[str]]] = {}  # pid → (role, name, argv)
+        self.restarts: dict[str, int] = {}  # name → times restarted
 
     def start(self, role: str, name: str, argv: list[str]) -> subprocess.Popen:
         from simreal.broker.processes import spawn
 
-        earlier = [p for group_role, procs in self.groups if group_role != role for p in procs]
+        index = next((i for i, (group_role, _) in enumerate(self.groups) if group_role == role), len(self.groups))
+        earlier = [p for _, procs in self.groups[:index] for p in procs]
         proc = spawn(argv, str(self.logs / f"{name}.log"), outlives=earlier,
                      kill_after=STOP_TIMEOUT.get(role, DEFAULT_STOP_TIMEOUT))
-        for group_role, procs in self.groups:
-            if group_role == role:
-                procs.append(proc)
-                break
+        if index < len(self.groups):
+            self.groups[index][1].append(proc)
         else:
             self.groups.append((role, [proc]))
+        self.started[proc.pid] = (role, name, argv)
         log.info("started %s (pid %d): simreal %s", name, proc.pid, " ".join(argv))
         return proc
 
-    def dead(self) -> list[str]:
-        return [f"{role} pid {p.pid} exited with {p.returncode}" for role, procs in self.groups for p in procs
-                if p.poll() is not None]
+    def dead(self) -> list[subprocess.Popen]:
+        return [p for _, procs in self.groups for p in procs if p.poll() is not None]
+
+    def describe(self, proc: subprocess.Popen) -> str:
+        role, name, _ = self.started[proc.pid]
+        return f"{name} ({role}) pid {proc.pid} exited with {proc.returncode}"
+
+    def restart(self, proc: subprocess.Popen) -> subprocess.Popen:
+        """A dead child started again with the same arguments, in its place among its role's."""
+        role, name, argv = self.started.pop(proc.pid)
+        proc.lifeline.close()  # type: ignore[attr-defined]  # it is dead: nothing holds its place any more
+        for group_role, procs in self.groups:
+            if group_role == role:
+                procs.remove(proc)
+        self.restarts[name] = self.restarts.get(name, 0) + 1
+        return self.start(role, name, argv)
 
     def stop_all(self) -> None:
         from simreal.broker.processes import stop
@@ -277,9 +293,17 @@ def run(args: argparse.Namespace) -> int:
         start_roles(study, args, out, procs, connect, stop=stop.is_set)
 
         def stop_requested() -> bool:
-            dead = procs.dead()
-            if dead:
-                raise RuntimeError("a process of this run died: " + "; ".join(dead) + f" (see {logs})")
+            for proc in procs.dead():
+                what, (role, name, _) = procs.describe(proc), procs.started[proc.pid]
+                if role == "sim" and procs.restarts.get(name, 0) < MAX_SIM_RESTARTS:
+                    # a simulation worker holds no robot and no ledger: its trial goes back to the queue
+                    # (the broker sees its token go), and the run goes on with a new one
+                    new = procs.restart(proc)
+                    print(f"simreal run: {what}; started it again (pid {new.pid}, restart "
+                          f"{procs.restarts[name]} of {MAX_SIM_RESTARTS}; see {logs / (name + '.log')})", flush=True)
+                    log.warning("%s; restarted as pid %d", what, new.pid)
+                    continue
+                raise RuntimeError(f"a process of this run died: {what} (see {logs})")
             return stop.is_set()
 
         # The broker is our child: if it stops answering for 10 s it is gone, and the run ends.
@@ -295,7 +319,14 @@ def run(args: argparse.Namespace) -> int:
         print(f"stopped while starting; resume with: {resume_command(out, args.port)}")
         code = 130
     except (RuntimeError, TimeoutError) as err:
+        dead = [procs.describe(p) for p in procs.dead()]
+        if dead and "a process of this run died" not in str(err):  # e.g. the broker died under a request
+            err = RuntimeError(f"a process of this run died: {'; '.join(dead)} (see {logs}); then: {err}")
         print(f"error: {err}", file=sys.stderr)
+        if (out / "ledger.sqlite").exists():
+            print(f"resume with: {resume_command(out, args.port)} (a real trial cut off is `interrupted`: "
+                  f"`simreal trials list --ledger {out / 'ledger.sqlite'}` shows it; retry or abandon it once "
+                  "the run is back)", file=sys.stderr)
         code = 1
     finally:
         procs.stop_all()
