@@ -35,7 +35,10 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    narrower than the study's bounds: workers/robot/limits.py) is failed in the ledger; it is told as
    refused too (the safe set keeps a ball around it out, so the next ask does not come back to it), and
    after MAX_REFUSALS_IN_A_ROW such refusals with no real trial done in between the robot waits as if no
-   real point were safe. A restart reads these from the ledger.
+   real point were safe. So it does after MAX_FAILURES_IN_A_ROW real trials failed for other reasons (the
+   robot cannot stand up, its link is gone): without an operator (`--no-confirm`) it would otherwise try
+   for ever; a real trial done (e.g. one the operator retried) brings it back. A restart reads these from
+   the ledger.
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 
@@ -70,6 +73,7 @@ log = logging.getLogger("simreal.optimizer.daemon")
 
 PENDING_STATES = ("queued", "running", "interrupted")
 MAX_REFUSALS_IN_A_ROW = 10  # real candidates refused by the safety check before the robot stands down
+MAX_FAILURES_IN_A_ROW = 5  # real trials failed (not refused) with none done in between: the robot stands down
 
 
 def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
@@ -174,6 +178,8 @@ class OptimizerDaemon:
     _refused: list[dict[str, Any]] = field(init=False, default_factory=list)
     _refused_streak: tuple[int, int] = field(init=False, default=(0, 0))  # (told count, refusals since)
     _robot_refusals: int = field(init=False, default=0)  # real trials the robot refused since one was done
+    _robot_failures: list[str] = field(init=False, default_factory=list)  # ids of real trials failed since
+    _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -221,11 +227,11 @@ class OptimizerDaemon:
                 self._handled[record.trial_id] = record.finish_seq
         real = sorted((r for r in records if r.fidelity == "real" and r.state in ("done", "failed")),
                       key=lambda r: r.finish_seq)
-        for record in real:  # the robot's refusals, as handle_finished counts them
+        for record in real:  # the robot's refusals and failures, as handle_finished counts them
             if record.state == "done":
-                self._robot_refusals = 0
-            elif record.refused_by_worker:
-                self._robot_refused(record)
+                self._robot_refusals, self._robot_failures = 0, []
+            else:
+                self._robot_failed(record)
         if records:
             log.info("rebuilt %s from the ledger: %d told, %d pending", self.study.name, len(self.opt.told),
                      len(self._pending))
@@ -281,7 +287,7 @@ class OptimizerDaemon:
         self._interrupted.discard(record.trial_id)
         self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))  # drops its pending point
         if record.fidelity == "real":
-            self._robot_refusals = 0
+            self._robot_refusals, self._robot_failures = 0, []
         self._falls[record.fidelity] += int(bool(record.fell))
         self._told_times.append(time.monotonic())
         self._recommendation = None
@@ -313,13 +319,17 @@ class OptimizerDaemon:
                 del self._pending[record.trial_id]
                 self.opt.forget_pending(x, record.fidelity)
             log.warning("trial %s %s: %s", record.trial_id, record.state, "; ".join(record.reasons) or "-")
-            if record.fidelity == "real" and record.refused_by_worker:
-                self._robot_refused(record)
+            if record.fidelity == "real" and record.state == "failed":
+                self._robot_failed(record)
 
-    def _robot_refused(self, record: Any) -> None:
-        """The robot worker refused a real trial before it moved: the safe set keeps the point out."""
-        self.opt.tell_refused(self._x(record.params))
-        self._robot_refusals += 1
+    def _robot_failed(self, record: Any) -> None:
+        """A real trial failed. Refused by the robot worker before it moved: the safe set keeps the point
+        out. Failed otherwise (a fault, the robot not upright): counted towards standing down."""
+        if record.refused_by_worker:
+            self.opt.tell_refused(self._x(record.params))
+            self._robot_refusals += 1
+        elif record.trial_id not in self._robot_failures:
+            self._robot_failures.append(record.trial_id)
 
     # ------------------------------------------------------------------ decisions
     def _budget_left(self, fidelity: str) -> bool:
@@ -346,7 +356,7 @@ class OptimizerDaemon:
             return "budget"
         if self._no_safe_real_at == told and not self._pending and not self._budget_left("sim"):
             # Nothing will change the models any more: no trial runs, no simulation may be asked.
-            return "no safe real candidate and no simulation left"
+            return self._stood_down or "no safe real candidate and no simulation left"
         return None
 
     def _free(self) -> bool:
@@ -452,11 +462,18 @@ class OptimizerDaemon:
         real point were safe (`stop_reason` may end the study), until a result changes the models. The same
         for real trials the robot itself refused since the last one it walked: its limits do not change
         with the models."""
+        self._stood_down = None
         if self._robot_refusals >= MAX_REFUSALS_IN_A_ROW:
-            self._no_safe_real()
-            self._robot_waiting = (f"the robot refused the last {self._robot_refusals} real trials (outside its "
-                                   "limits: widen them with `simreal worker robot --limit`, or narrow the "
-                                   "study's bounds)")
+            self._stood_down = f"the robot refused the last {self._robot_refusals} real trials"
+            self._robot_waiting = (f"{self._stood_down} (outside its limits: widen them with `simreal worker "
+                                   "robot --limit`, or narrow the study's bounds)")
+        elif len(self._robot_failures) >= MAX_FAILURES_IN_A_ROW:
+            last = self._robot_failures[-1]
+            self._stood_down = f"the robot's last {len(self._robot_failures)} real trials failed"
+            self._robot_waiting = (f"{self._stood_down}; it stands down until one is walked: see why with "
+                                   f"`simreal trials show {last}`, then `simreal trials retry {last}`")
+        if self._stood_down is not None:
+            self._no_safe_real_at = len(self.opt.told)  # as `_no_safe_real`: `stop_reason` may end the study
             return True
         told, n = self._refused_streak
         if told == len(self.opt.told) and n >= MAX_REFUSALS_IN_A_ROW:

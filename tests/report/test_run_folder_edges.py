@@ -107,7 +107,8 @@ def test_an_empty_ledger_says_what_is_missing(tmp_path: Path, capsys) -> None:
 def test_done_trials_without_a_finite_cost_are_named_not_a_traceback(tmp_path: Path, capsys, bad: str) -> None:
     out = _copy(tmp_path, keep=12, sql=(f"UPDATE trials SET cost = {bad} WHERE seq IN (2, 3)",))
     (out / "result.json").unlink()
-    ids = [r[0] for r in sqlite3.connect(out / "ledger.sqlite").execute("SELECT trial_id FROM trials WHERE seq IN (2, 3)")]
+    query = "SELECT trial_id FROM trials WHERE seq IN (2, 3)"
+    ids = [r[0] for r in sqlite3.connect(out / "ledger.sqlite").execute(query)]
     code = simreal_main(["report", str(out), "--no-walks"])
     err = capsys.readouterr().err
     assert code == 0, err

@@ -229,7 +229,8 @@ def test_parameter_names_of_a_shipped_study_changed_by_hand_are_refused():
 
 
 def test_bounds_wider_than_the_scenarios_box_stay_allowed():
-    wide = parse_study(GAIT.replace("[0.0, 1.5]", "[-5.0, 50.0]"))  # a lab may search wider in simulation; a robot walks its own limits
+    # a lab may search wider in simulation; a robot walks its own limits (workers/robot/limits.py)
+    wide = parse_study(GAIT.replace("[0.0, 1.5]", "[-5.0, 50.0]"))
     assert wide.bounds["ankle_tilt.p"] == (-5.0, 50.0)
     assert parse_study(BASE.replace("[0.0, 1.0]", "[-1.0, 2.0]")).bounds == {"x1": (-1.0, 2.0)}
     assert load_study("ankle2d", {"parameters.ankle_tilt.p": [-5.0, 50.0]}).bounds["ankle_tilt.p"] == (-5.0, 50.0)

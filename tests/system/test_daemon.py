@@ -35,7 +35,7 @@ from simreal.broker.ledger import read_ledger
 from simreal.broker.processes import endpoint, free_port, spawn, start_broker, start_function_worker, stop, wait_workers
 from simreal.broker.worker_loop import TrialContext, TrialFailed
 from simreal.cli.utilization import sim_idle_fraction_while_robot_busy
-from simreal.optimizer.daemon import MAX_REFUSALS_IN_A_ROW, OptimizerDaemon
+from simreal.optimizer.daemon import MAX_FAILURES_IN_A_ROW, MAX_REFUSALS_IN_A_ROW, OptimizerDaemon
 from simreal.studies import load_study
 from simreal.workers.sim.safety_check import CheckResult
 
@@ -375,9 +375,10 @@ def test_a_restart_keeps_a_trial_running_where_a_done_one_walked(broker, tmp_pat
 
 
 # ---------------------------------------------------------------------------------------- the robot refuses
-def _refusing_robot(connect: str) -> None:
+def _refusing_robot(connect: str, reason: str = "refused") -> None:
     """A real-fidelity worker (a process of its own, spawn) that refuses every trial before it moves, as the
-    robot worker does with gains outside its limits. SIGTERM ends it and closes its session."""
+    robot worker does with gains outside its limits, or (reason "fails") fails every one, as a robot that
+    cannot stand up does. SIGTERM ends it and closes its session."""
     import threading
 
     from simreal.broker.worker_loop import serve
@@ -387,6 +388,8 @@ def _refusing_robot(connect: str) -> None:
     signal.signal(signal.SIGTERM, lambda *_: stop_event.set())
 
     def evaluate(ctx: TrialContext) -> dict:
+        if reason == "fails":
+            raise TrialFailed("the robot is not upright after standing up (scripted)")
         raise TrialFailed(f"{REFUSED_PREFIX}parameter x1 = {ctx.params['x1']} outside this robot's limit")
 
     serve("real", evaluate, connect=connect, worker_name="robot", stop=stop_event)
@@ -405,7 +408,7 @@ def test_a_robot_that_refuses_its_trials_stands_down_and_a_restart_agrees(broker
         wait_workers(client, 1)
         daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out")
         result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
-        assert result["stopped_by"] == "no safe real candidate and no simulation left", result
+        assert result["stopped_by"] == f"the robot refused the last {MAX_REFUSALS_IN_A_ROW} real trials", result
         trials = client.trials(study=study.name)
         assert len(trials) == MAX_REFUSALS_IN_A_ROW, [t.state for t in trials]
         assert all(t.state == "failed" and t.refused_by_worker for t in trials)
@@ -416,3 +419,26 @@ def test_a_robot_that_refuses_its_trials_stands_down_and_a_restart_agrees(broker
         restarted.rebuild()
         assert restarted._robot_refusals == MAX_REFUSALS_IN_A_ROW and len(restarted.opt.refused) == len(trials)
         assert restarted.stop_reason() is None and restarted._check_gave_up()  # it does not ask the robot again
+
+
+def test_a_robot_whose_trials_all_fail_stands_down_and_a_restart_agrees(broker, tmp_path):
+    # Without an operator (--no-confirm) a robot that cannot stand up would be sent trial after trial.
+    study = load_study(_robot_only(tmp_path, "failing"))
+    proc = multiprocessing.get_context("spawn").Process(target=_refusing_robot, args=(broker["endpoint"], "fails"))
+    proc.start()
+    broker["spawned"].append(proc)
+    deadline = time.monotonic() + 180
+    with Client(broker["endpoint"], timeout=20.0) as client:
+        wait_workers(client, 1)
+        daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out")
+        result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
+        assert result["stopped_by"] == f"the robot's last {MAX_FAILURES_IN_A_ROW} real trials failed", result
+        trials = client.trials(study=study.name)
+        assert len(trials) == MAX_FAILURES_IN_A_ROW and all(t.state == "failed" for t in trials)
+        assert not daemon.opt.refused  # a failure is no refusal: the safe set keeps nothing out for it
+        assert daemon._robot_failures == [t.trial_id for t in sorted(trials, key=lambda t: t.finish_seq)]
+        assert f"simreal trials retry {daemon._robot_failures[-1]}" in (daemon._robot_waiting or "")
+
+        restarted = OptimizerDaemon(study, client, seed=0)
+        restarted.rebuild()
+        assert len(restarted._robot_failures) == MAX_FAILURES_IN_A_ROW and restarted._check_gave_up()
