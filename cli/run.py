@@ -32,7 +32,8 @@ log = logging.getLogger("simreal.run")
 SIM_NICE = 10  # the sim workers' niceness next to the robot's loops: a tenth of a normal process's CPU share
 STOP_TIMEOUT = {"robot": 15.0}  # seconds from SIGTERM to SIGKILL; the robot's safe stop takes longest
 DEFAULT_STOP_TIMEOUT = 5.0
-MAX_SIM_RESTARTS = 3  # a simulation worker that died is started again this often per worker, then the run stops
+MAX_RESTARTS = 3  # a child of these roles that died is started again this often, then the run stops
+RESTARTED = ("broker", "sim")  # the fake robot and the robot worker are not: a walk cut off needs an operator
 RUN_FILE = "run.json"  # besides study.toml, what a resume needs: the seed and the schedule
 DEFAULTS: dict[str, Any] = {"seed": 0, "sequential": False, "sim_workers": 2, "jobs": 1, "function_delay": [0.2, 1.0]}
 
@@ -142,7 +143,10 @@ class Processes:
         return f"{name} ({role}) pid {proc.pid} exited with {proc.returncode}"
 
     def restart(self, proc: subprocess.Popen) -> subprocess.Popen:
-        """A dead child started again with the same arguments, in its place among its role's."""
+        """A dead child started again with the same arguments, in its place among its role's. (The children
+        of later roles held the dead one's lifeline, not the new one's: should this process be killed hard
+        afterwards, a restarted broker stops without waiting for them. They then find no broker to report
+        to, which a resume reads from the ledger as after any lost worker.)"""
         role, name, argv = self.started.pop(proc.pid)
         proc.lifeline.close()  # type: ignore[attr-defined]  # it is dead: nothing holds its place any more
         for group_role, procs in self.groups:
@@ -199,6 +203,10 @@ def _wait_for_broker(proc: subprocess.Popen, log_path: Path, offset: int, connec
         time.sleep(0.05)
 
 
+def _log_size(path: Path) -> int:
+    return path.stat().st_size if path.exists() else 0
+
+
 def _read_from(path: Path, offset: int) -> str:
     try:
         with open(path, "rb") as f:
@@ -215,7 +223,7 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
     from simreal.broker.processes import wait_workers
 
     log_path = procs.logs / "broker.log"
-    start = log_path.stat().st_size if log_path.exists() else 0  # the log is appended to when resuming
+    start = _log_size(log_path)  # the log is appended to when resuming
     broker = procs.start("broker", "broker",
                          ["broker", "--listen", connect, "--ledger", str(out / "ledger.sqlite")])
     _wait_for_broker(broker, log_path, start, connect, timeout=60.0, stop=stop)
@@ -256,10 +264,10 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
 
 
 def run(args: argparse.Namespace) -> int:
-    from simreal.broker.client import Client
+    from simreal.broker.client import BrokerUnavailable, Client
     from simreal.broker.processes import Stopped
     from simreal.cli.progress import Display
-    from simreal.optimizer.daemon import OptimizerDaemon
+    from simreal.optimizer.daemon_cli import run_through_broker_restarts
     from simreal.optimizer.threads import limit_blas_threads
 
     if args.sim_workers is not None and args.sim_workers < 0:
@@ -288,29 +296,32 @@ def run(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     procs = Processes(logs)
     display = Display(interval=1.0) if not args.no_display else Display(stream=_NonTTY(sys.stdout))
-    code = 0
+    code, started = 0, False
     try:
         start_roles(study, args, out, procs, connect, stop=stop.is_set)
+        started = True
 
         def stop_requested() -> bool:
             for proc in procs.dead():
                 what, (role, name, _) = procs.describe(proc), procs.started[proc.pid]
-                if role == "sim" and procs.restarts.get(name, 0) < MAX_SIM_RESTARTS:
-                    # a simulation worker holds no robot and no ledger: its trial goes back to the queue
-                    # (the broker sees its token go), and the run goes on with a new one
+                if role in RESTARTED and procs.restarts.get(name, 0) < MAX_RESTARTS:
+                    # A simulation worker holds no robot: its trial goes back to the queue (the broker sees
+                    # its token go). The broker's state is its ledger: started again on it, the workers
+                    # reconnect and re-deliver, the daemon rebuilds from it, and nothing is lost.
+                    offset = _log_size(logs / f"{name}.log")
                     new = procs.restart(proc)
                     print(f"simreal run: {what}; started it again (pid {new.pid}, restart "
-                          f"{procs.restarts[name]} of {MAX_SIM_RESTARTS}; see {logs / (name + '.log')})", flush=True)
+                          f"{procs.restarts[name]} of {MAX_RESTARTS}; see {logs / (name + '.log')})", flush=True)
                     log.warning("%s; restarted as pid %d", what, new.pid)
+                    if role == "broker":
+                        _wait_for_broker(new, logs / f"{name}.log", offset, connect, timeout=60.0, stop=stop.is_set)
                     continue
                 raise RuntimeError(f"a process of this run died: {what} (see {logs})")
             return stop.is_set()
 
-        # The broker is our child: if it stops answering for 10 s it is gone, and the run ends.
         with Client(connect, timeout=10.0) as client:
-            daemon = OptimizerDaemon(study, client, seed=args.seed, out_dir=out, on_progress=display,
-                                     sequential=args.sequential)
-            result = daemon.run(stop_requested=stop_requested)
+            result = run_through_broker_restarts(study, client, stop_requested, seed=args.seed, out_dir=out,
+                                                 on_progress=display, sequential=args.sequential)
         print(json.dumps(result, indent=2))
         if result["stopped_by"] == "stopped by the operator":
             print(f"stopped; resume with: {resume_command(out, args.port)}")
@@ -320,10 +331,10 @@ def run(args: argparse.Namespace) -> int:
         code = 130
     except (RuntimeError, TimeoutError) as err:
         dead = [procs.describe(p) for p in procs.dead()]
-        if dead and "a process of this run died" not in str(err):  # e.g. the broker died under a request
+        if dead and isinstance(err, BrokerUnavailable):  # the broker died under a request: say so
             err = RuntimeError(f"a process of this run died: {'; '.join(dead)} (see {logs}); then: {err}")
         print(f"error: {err}", file=sys.stderr)
-        if (out / "ledger.sqlite").exists():
+        if started:
             print(f"resume with: {resume_command(out, args.port)} (a real trial cut off is `interrupted`: "
                   f"`simreal trials list --ledger {out / 'ledger.sqlite'}` shows it; retry or abandon it once "
                   "the run is back)", file=sys.stderr)

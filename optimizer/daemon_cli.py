@@ -11,7 +11,8 @@ import argparse
 import json
 import logging
 import sys
-import threading
+import time
+from collections.abc import Callable
 from pathlib import Path
 
 from simreal.broker.common_cli import add_connection, stop_on_signals
@@ -45,27 +46,27 @@ def run(args: argparse.Namespace) -> int:
     limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
-        result = run_through_broker_restarts(study, client, stop, seed=args.seed, out_dir=args.out,
+        result = run_through_broker_restarts(study, client, stop.is_set, seed=args.seed, out_dir=args.out,
                                              sequential=args.sequential)
     print(json.dumps(result, indent=2))
     return 0
 
 
-def run_through_broker_restarts(study, client, stop: threading.Event, **options) -> dict:
-    """`OptimizerDaemon(study, client, **options).run()`; when the broker stops answering mid-study, wait
-    for it (until `stop`), then run a fresh daemon rebuilt from the ledger. A daemon that lost the broker
-    midway through a decision may hold an ask that was never submitted (or submitted without its reply):
-    only the ledger says which, so the daemon is rebuilt rather than continued. Stopped while the broker
-    is gone: BrokerUnavailable, as before."""
+def run_through_broker_restarts(study, client, stop_requested: Callable[[], bool], **options) -> dict:
+    """`OptimizerDaemon(study, client, **options).run(stop_requested)`; when the broker stops answering
+    mid-study, wait for it (until `stop_requested()`), then run a fresh daemon rebuilt from the ledger. A
+    daemon that lost the broker midway through a decision may hold an ask that was never submitted (or
+    submitted without its reply): only the ledger says which, so the daemon is rebuilt rather than
+    continued. Stopped while the broker is gone: BrokerUnavailable, as before."""
     from simreal.broker.client import BrokerUnavailable
     from simreal.optimizer.daemon import OptimizerDaemon
 
     while True:
         daemon = OptimizerDaemon(study, client, **options)
         try:
-            return daemon.run(stop_requested=stop.is_set)
+            return daemon.run(stop_requested=stop_requested)
         except BrokerUnavailable as exc:
-            if stop.is_set():
+            if stop_requested():
                 raise
             log.warning("the broker stopped answering (%s); waiting for it, then going on from its ledger", exc)
         while True:
@@ -73,6 +74,7 @@ def run_through_broker_restarts(study, client, stop: threading.Event, **options)
                 client.status()
                 break
             except BrokerUnavailable:
-                if stop.wait(RETRY_S):
+                if stop_requested():
                     raise
+                time.sleep(RETRY_S)
         log.warning("the broker answers again: rebuilding %s from its ledger", study.name)
