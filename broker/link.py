@@ -17,6 +17,7 @@ from simreal.protocol import keys
 from simreal.protocol.messages import ProtocolError, decode_reply, request
 
 log = logging.getLogger("simreal.link")
+WAIT_NOTICE_S = 5.0  # a session that has not opened for this long is said to be waiting (once)
 
 
 class BrokerError(RuntimeError):
@@ -37,9 +38,12 @@ class BrokerUnavailable(BrokerError, TimeoutError):
 
 def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
                  stop: threading.Event | None = None) -> zenoh.Session:
-    """Open a client session, retrying until `deadline` (None: forever, or until `stop` is set)."""
+    """Open a client session, retrying until `deadline` (None: forever, or until `stop` is set). Waiting
+    for ever, it says once after WAIT_NOTICE_S that it is still waiting: a worker started before its
+    broker is normal, one pointed at a wrong address or port would otherwise wait in silence."""
     config_error = None
     delay = 0.05
+    started, noticed = time.monotonic(), False
     while True:
         try:
             return zenoh.open(client_config(connect, zenoh_config))
@@ -47,6 +51,10 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
             config_error = exc
         if (deadline is not None and time.monotonic() >= deadline) or (stop is not None and stop.is_set()):
             raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {config_error}")
+        if deadline is None and not noticed and time.monotonic() - started >= WAIT_NOTICE_S:
+            log.warning("no broker answers at %s yet (not started yet, or a wrong address or port?); still "
+                        "trying", ", ".join(connect) if isinstance(connect, (list, tuple)) else connect)
+            noticed = True
         time.sleep(delay)
         delay = min(delay * 1.5, 0.5)
 

@@ -30,7 +30,7 @@ def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceb
                              "--connect", f"tcp/127.0.0.1:{free_port()}"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        time.sleep(3.0)  # imported and retrying the session (a worker waits for its broker)
+        time.sleep(6.5)  # imported and retrying the session (a worker waits for its broker) past its notice
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=30)
@@ -41,6 +41,8 @@ def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceb
     assert proc.returncode == 1, err
     assert "Traceback" not in err, err
     assert err.strip().splitlines()[-1].startswith("error: cannot open a Zenoh session to the broker"), err
+    # it said, once, that it was waiting, with the endpoint (a wrong port is the usual reason)
+    assert err.count("no broker answers at tcp/127.0.0.1:") == 1, err
 
 
 def test_an_os_error_of_the_command_is_an_error_line(tmp_path):
