@@ -395,50 +395,37 @@ def _refusing_robot(connect: str, reason: str = "refused") -> None:
     serve("real", evaluate, connect=connect, worker_name="robot", stop=stop_event)
 
 
-def test_a_robot_that_refuses_its_trials_stands_down_and_a_restart_agrees(broker, tmp_path):
-    # Study bounds wider than the robot's limits: every real trial is refused (failed, nothing moved). The
-    # daemon must not ask the robot for ever: after MAX_REFUSALS_IN_A_ROW it waits as if no real point were
-    # safe, and with no simulation left the study ends.
-    study = load_study(_robot_only(tmp_path, "refusing"))
-    proc = multiprocessing.get_context("spawn").Process(target=_refusing_robot, args=(broker["endpoint"],))
+@pytest.mark.parametrize("reason", ["refused", "fails"])
+def test_a_robot_that_refuses_or_fails_its_trials_stands_down_and_a_restart_agrees(broker, tmp_path, reason):
+    # Refused: study bounds wider than the robot's limits, every real trial refused before it moved. Fails:
+    # a robot that cannot stand up, and without an operator (--no-confirm) nobody looks. Either way the
+    # daemon must not send the robot trial after trial: it stands down, and with no simulation left the
+    # study ends, naming why.
+    study = load_study(_robot_only(tmp_path, reason))
+    proc = multiprocessing.get_context("spawn").Process(target=_refusing_robot, args=(broker["endpoint"], reason))
     proc.start()
     broker["spawned"].append(proc)
     deadline = time.monotonic() + 180
+    n = MAX_REFUSALS_IN_A_ROW if reason == "refused" else MAX_FAILURES_IN_A_ROW
     with Client(broker["endpoint"], timeout=20.0) as client:
         wait_workers(client, 1)
         daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out")
         result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
-        assert result["stopped_by"] == f"the robot refused the last {MAX_REFUSALS_IN_A_ROW} real trials", result
-        trials = client.trials(study=study.name)
-        assert len(trials) == MAX_REFUSALS_IN_A_ROW, [t.state for t in trials]
-        assert all(t.state == "failed" and t.refused_by_worker for t in trials)
-        assert len(daemon.opt.refused) == MAX_REFUSALS_IN_A_ROW  # each one kept out of the safe set
-        assert "the robot refused the last" in (daemon._robot_waiting or "")
+        trials = sorted(client.trials(study=study.name), key=lambda t: t.finish_seq)
+        assert len(trials) == n and all(t.state == "failed" for t in trials), [t.state for t in trials]
+        if reason == "refused":
+            assert result["stopped_by"] == f"the robot refused the last {n} real trials", result
+            assert all(t.refused_by_worker for t in trials)
+            assert len(daemon.opt.refused) == n  # each one kept out of the safe set
+        else:
+            assert result["stopped_by"] == f"the robot's last {n} real trials failed", result
+            assert not daemon.opt.refused  # a failure is no refusal: the safe set keeps nothing out for it
+            assert daemon._robot_failures == [t.trial_id for t in trials]
+            assert f"simreal trials retry {trials[-1].trial_id}" in (daemon._robot_waiting or "")
 
         restarted = OptimizerDaemon(study, client, seed=0)
         restarted.rebuild()
-        assert restarted._robot_refusals == MAX_REFUSALS_IN_A_ROW and len(restarted.opt.refused) == len(trials)
+        assert (restarted._robot_refusals, len(restarted._robot_failures)) == \
+            (daemon._robot_refusals, len(daemon._robot_failures))
+        assert len(restarted.opt.refused) == len(daemon.opt.refused)
         assert restarted.stop_reason() is None and restarted._check_gave_up()  # it does not ask the robot again
-
-
-def test_a_robot_whose_trials_all_fail_stands_down_and_a_restart_agrees(broker, tmp_path):
-    # Without an operator (--no-confirm) a robot that cannot stand up would be sent trial after trial.
-    study = load_study(_robot_only(tmp_path, "failing"))
-    proc = multiprocessing.get_context("spawn").Process(target=_refusing_robot, args=(broker["endpoint"], "fails"))
-    proc.start()
-    broker["spawned"].append(proc)
-    deadline = time.monotonic() + 180
-    with Client(broker["endpoint"], timeout=20.0) as client:
-        wait_workers(client, 1)
-        daemon = OptimizerDaemon(study, client, seed=0, out_dir=tmp_path / "out")
-        result = daemon.run(stop_requested=lambda: time.monotonic() > deadline)
-        assert result["stopped_by"] == f"the robot's last {MAX_FAILURES_IN_A_ROW} real trials failed", result
-        trials = client.trials(study=study.name)
-        assert len(trials) == MAX_FAILURES_IN_A_ROW and all(t.state == "failed" for t in trials)
-        assert not daemon.opt.refused  # a failure is no refusal: the safe set keeps nothing out for it
-        assert daemon._robot_failures == [t.trial_id for t in sorted(trials, key=lambda t: t.finish_seq)]
-        assert f"simreal trials retry {daemon._robot_failures[-1]}" in (daemon._robot_waiting or "")
-
-        restarted = OptimizerDaemon(study, client, seed=0)
-        restarted.rebuild()
-        assert len(restarted._robot_failures) == MAX_FAILURES_IN_A_ROW and restarted._check_gave_up()

@@ -278,48 +278,29 @@ def test_run_out_dir_resumes_with_the_seed_and_the_schedule_the_run_had(tmp_path
     assert conflict.returncode == 2 and "--seed 4" in conflict.stderr, conflict.stderr + conflict.stdout[-2000:]
 
 
-def test_a_sim_worker_that_dies_is_started_again_and_the_robots_walk_goes_on(tmp_path):
+@pytest.mark.parametrize("name, role", [("sim-1", "sim"), ("broker", "broker")])
+def test_a_sim_worker_or_the_broker_that_dies_is_started_again_and_nothing_is_lost(tmp_path, name, role):
+    # A sim worker's trial goes back to the queue; the broker comes back on its ledger (the workers re-deliver,
+    # the optimizer rebuilds from it). Either way the robot's walk goes on and no trial is lost or walked again.
     out = tmp_path / "run"
     run = _run(out, free_port(), "--set", "task.sequence.forward_s=6")
     children: list[int] = []
     try:
         walking = _wait_for_real_trial(run, out, timeout=240, walking_s=1.0)
         children = _children(out)
-        sim = int(re.search(r"started sim-1 \(pid (\d+)\)", (out / "run.log").read_text()).group(1))
-        os.kill(sim, signal.SIGKILL)  # a crash of a simulation worker (a child of the run: started by this test)
-        stdout, _ = run.communicate(timeout=240)
-        children = _children(out)
-        assert run.returncode == 0, stdout[-3000:]
-        assert re.search(r"sim-1 \(sim\) pid %d exited with -9; started it again \(pid \d+, restart 1 of 3" % sim,
-                         stdout), stdout[-3000:]
-        record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
-        assert record.state == "done" and len(record.attempts) == 1, (record.state, record.reasons)
-        assert len(children) == 5 and not any(_alive(pid) for pid in children), "a process of the run outlived it"
-    finally:
-        _end(run)
-        _stop_leftovers(children)
-
-
-def test_a_broker_that_dies_is_started_again_on_its_ledger_and_nothing_is_lost(tmp_path):
-    out = tmp_path / "run"
-    run = _run(out, free_port(), "--set", "task.sequence.forward_s=6")
-    children: list[int] = []
-    try:
-        walking = _wait_for_real_trial(run, out, timeout=240, walking_s=1.0)
-        children = _children(out)
-        broker = int(re.search(r"started broker \(pid (\d+)\)", (out / "run.log").read_text()).group(1))
-        os.kill(broker, signal.SIGKILL)  # the run's own broker (started by this test through the run)
+        pid = int(re.search(r"started %s \(pid (\d+)\)" % name, (out / "run.log").read_text()).group(1))
+        os.kill(pid, signal.SIGKILL)  # a crash of a child of the run (started by this test through the run)
         stdout, _ = run.communicate(timeout=300)
         children = _children(out)
         assert run.returncode == 0, stdout[-3000:]
-        assert re.search(r"broker \(broker\) pid %d exited with -9; started it again" % broker, stdout), stdout[-3000:]
+        assert re.search(r"%s \(%s\) pid %d exited with -9; started it again \(pid \d+, restart 1 of 3"
+                         % (name, role, pid), stdout), stdout[-3000:]
         trials = read_ledger(str(out / "ledger.sqlite"))[1]
         record = next(t for t in trials if t.trial_id == walking)
         assert record.state == "done" and len(record.attempts) == 1, (record.state, record.reasons)  # not re-walked
         assert {t.state for t in trials} == {"done"}, [(t.trial_id, t.state, t.reasons) for t in trials]
-        result = json.loads((out / "result.json").read_text())
-        assert result["iterations"] == len(trials)
-        assert not any(_alive(pid) for pid in children), "a process of the run outlived it"
+        assert json.loads((out / "result.json").read_text())["iterations"] == len(trials)
+        assert len(children) == 5 and not any(_alive(p) for p in children), "a process of the run outlived it"
     finally:
         _end(run)
         _stop_leftovers(children)
