@@ -30,7 +30,7 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    withdrawn and told as refused (`tell_refused`), and the next tick asks again — after
    MAX_REFUSALS_IN_A_ROW refusals with no result in between the robot waits as if no real point were safe.
    Refusals are kept in result.json, not in the ledger (no trial ran): a restarted daemon does not know
-   them and checks whatever it asks again (with other seeds: a refused point may pass a second check);
+   them and checks whatever it asks again (with other seeds: a refused point may pass a second check).
    A real trial the robot worker refused before it moved (outside the robot's own limits, which may be
    narrower than the study's bounds: workers/robot/limits.py) is failed in the ledger; it is told as
    refused too (the safe set keeps a ball around it out, so the next ask does not come back to it), and
@@ -459,9 +459,10 @@ class OptimizerDaemon:
 
     def _check_gave_up(self) -> bool:
         """MAX_REFUSALS_IN_A_ROW real candidates refused since the last told trial: the robot waits as if no
-        real point were safe (`stop_reason` may end the study), until a result changes the models. The same
-        for real trials the robot itself refused since the last one it walked: its limits do not change
-        with the models."""
+        real point were safe (`stop_reason` may end the study), until a result changes the models. The same,
+        with the reason as the study's stop, for MAX_REFUSALS_IN_A_ROW real trials the robot itself refused
+        (its limits do not change with the models) or MAX_FAILURES_IN_A_ROW that failed, since the last one
+        it walked."""
         self._stood_down = None
         if self._robot_refusals >= MAX_REFUSALS_IN_A_ROW:
             self._stood_down = f"the robot refused the last {self._robot_refusals} real trials"
