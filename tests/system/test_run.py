@@ -60,7 +60,9 @@ def _alive(pid: int) -> bool:
 
 def test_a_short_ankle2d_run_completes(tmp_path):
     out = tmp_path / "run"
-    proc = _run(out, free_port())
+    # a study that searches wider than the scenario's box (K_P ≤ 1.5): the run's emulated robot gets the
+    # study's bounds as its limits (a real robot's worker keeps the box unless its operator widens it)
+    proc = _run(out, free_port(), "--set", "parameters.ankle_tilt.p=[0.0, 2.0]")
     try:
         stdout, _ = proc.communicate(timeout=300)
     except subprocess.TimeoutExpired:
@@ -78,6 +80,8 @@ def test_a_short_ankle2d_run_completes(tmp_path):
     started = re.findall(r"started (\S+) \(pid \d+\): simreal (.*)", (out / "run.log").read_text())
     assert {name for name, argv in started if argv.startswith("worker sim ") and "--nice 10" in argv} == {"sim-1"}
     assert not any("--nice" in argv for name, argv in started if not argv.startswith("worker sim ")), started
+    robot = [argv.split() for name, argv in started if name == "robot"]
+    assert len(robot) == 1 and {"--limit=ankle_tilt.p=0.0:2.0", "--limit=ankle_tilt.d=0.0:0.3"} <= set(robot[0])
     assert "on_spot_s = 1.5" in (out / "study.toml").read_text()
     assert {"broker.log", "sim-1.log", "fake-robot.log", "robot.log"} <= {p.name for p in (out / "logs").iterdir()}
     assert not any(_alive(pid) for pid in _children(out)), "a process of the run outlived it"
