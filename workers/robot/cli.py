@@ -34,10 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.worker_loop import WorkerRefused, serve
+    from simreal.workers.robot.limits import describe, parse_limit
     from simreal.workers.robot.realtime import BACKGROUND_PRIORITY, enter_realtime
     from simreal.workers.robot.worker import RobotWorker
-
-    from simreal.workers.robot.limits import describe, parse_limit
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")

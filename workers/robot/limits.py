@@ -4,13 +4,12 @@ A study's bounds are set by whoever writes the study, on any machine, and the sc
 than the scenario's box (a lab may search wider in simulation). What reaches the robot is decided here:
 each parameter must lie inside the study's bounds (the broker checks those too) *and* inside this
 robot's limit, which is the scenario's box [0, x_max] unless the operator set it with
-`simreal worker robot --limit NAME=LO:HI`. Anything outside is refused before the port is opened.
+`simreal worker robot --limit NAME=LO:HI`. Anything outside is refused before the port is opened
+(`real_trial.check_bounds` with these limits, as with the study's bounds).
 """
 from __future__ import annotations
 
 import math
-
-from simreal.workers.robot.real_trial import ParamsRefused
 
 
 def parse_limit(text: str) -> tuple[str, tuple[float, float]]:
@@ -36,14 +35,7 @@ def robot_limits(scenario, overrides: dict[str, tuple[float, float]]) -> dict[st
     return {name: overrides.get(name, box) for name, box in scenario.bounds.items()}
 
 
-def check_limits(params: dict[str, float], limits: dict[str, tuple[float, float]]) -> dict[str, float]:
-    """Refuse (ParamsRefused) a parameter outside this robot's limit; params are already checked finite."""
-    for name, (lo, hi) in limits.items():
-        value = params[name]
-        if not lo <= value <= hi:
-            raise ParamsRefused(f"parameter {name} = {value} outside this robot's limit [{lo}, {hi}] (the "
-                                "scenario's box unless the operator set --limit): refused before anything moves")
-    return params
+LIMIT = "this robot's limit"  # how a refusal names these limits (real_trial.check_bounds)
 
 
 def describe(overrides: dict[str, tuple[float, float]]) -> str:

@@ -27,8 +27,10 @@ class ParamsRefused(ValueError):
     """Parameters outside the allowed bounds: refused before the robot moves."""
 
 
-def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]]) -> dict[str, float]:
-    """Every bounded parameter present, finite and inside [lo, hi]; no unknown parameters."""
+def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]],
+                 what: str = "its bounds") -> dict[str, float]:
+    """Every bounded parameter present, finite and inside [lo, hi]; no unknown parameters. `what` names
+    the bounds in the refusal (the study's, or this robot's limits: limits.py)."""
     unknown = sorted(set(params) - set(bounds))
     if unknown:
         raise ParamsRefused(f"unknown parameter(s) {', '.join(unknown)}; bounded are {', '.join(bounds)}")
@@ -41,7 +43,7 @@ def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]
         except (TypeError, ValueError):
             raise ParamsRefused(f"parameter {name} = {params[name]!r} is not a number") from None
         if not math.isfinite(value) or not lo <= value <= hi:
-            raise ParamsRefused(f"parameter {name} = {value} outside its bounds [{lo}, {hi}]: refused "
+            raise ParamsRefused(f"parameter {name} = {value} outside {what} [{lo}, {hi}]: refused "
                                 "before anything moves")
         out[name] = value
     return out

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 from simreal.protocol.records import REFUSED_PREFIX
 from simreal.workers.robot import registers as reg
-from simreal.workers.robot.limits import check_limits, robot_limits
+from simreal.workers.robot.limits import LIMIT, robot_limits
 from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInterrupted, check_bounds, walk_real
 
 
@@ -88,7 +88,7 @@ class RobotWorker:
         limits = robot_limits(scenario, self.limits)
         try:
             params = check_bounds(scenario.validate(ctx.params), ctx.bounds or scenario.bounds)
-            params = check_limits(params, limits)
+            params = check_bounds(params, limits, LIMIT)
         except (ParamsRefused, ValueError) as exc:
             raise TrialFailed(f"{REFUSED_PREFIX}{exc}") from None
         stop_walk = _Either(self.interrupt, ctx.cancelled)
