@@ -14,14 +14,15 @@ Rules (DESIGN.md, "One trial's way" and its failure paths):
   up to `max_attempts`, then `failed` with its reasons; a real trial becomes `interrupted` and waits
   for an operator's retry or abandon. A DELETE is only a hint for a real trial (REFERENCE.md §9: router
   restarts re-declare tokens): it shortens the lease to `death_grace` instead of ending it.
-- A worker asked to stop while its pull was answered hands the attempt back unstarted (`release`): if it
-  holds the lease the attempt is closed "released: <reason>" and the trial is queued again, sim or real
-  (nothing moved, so this is no re-run of an interrupted trial), and it does not count against
-  `max_attempts`; otherwise the release changes nothing (recorded False).
+- A worker asked to stop while its pull was answered hands the attempt back unstarted (`release`), and a
+  sim worker so hands back a simulation its stop cut short: if it holds the lease the attempt is closed
+  "released: <reason>" and the trial is queued again, sim or real (nothing moved, so this is no re-run
+  of an interrupted trial), and it does not count against `max_attempts`; otherwise the release changes
+  nothing (recorded False).
 - The first result of a trial is recorded; copies for a done or abandoned trial are acknowledged and ignored.
-  A late result of a lost attempt (one that ran; not a released one) is recorded while no other attempt
-  holds the lease: the trial is queued again, or it is `failed` or `interrupted` and this was its last
-  attempt (a result of an earlier one is acknowledged and ignored). A result from an attempt that does
+  A late result of a lost attempt (one that ran; a released one delivers none) is recorded while no
+  other attempt holds the lease: the trial is queued again, or it is `failed` or `interrupted` and this
+  was its last attempt (a result of an earlier one is acknowledged and ignored). A result from an attempt that does
   not hold the lease while another does, or that is not an attempt of the trial, is refused (conflict).
 - The `real` pool takes one worker at a time; a second one is refused with the first one's name.
 """
@@ -414,8 +415,8 @@ class Dispatch(OperatorOps):
             return None
         if self._holds(body):
             return trial
-        # An attempt of this trial that ran (a released one never did) and was lost: its late result is
-        # as good as any while nothing else runs the trial - queued again, or its last attempt counted
+        # An attempt of this trial that ran (a released one delivers no result) and was lost: its late result
+        # is as good as any while nothing else runs the trial - queued again, or its last attempt counted
         # `failed` (a sim trial out of attempts: the lease expired moments before the result came) or
         # `interrupted` (a real one).
         mine = any(a["worker"] == body["worker"] and a["attempt"] == body["attempt"]
@@ -469,8 +470,9 @@ class Dispatch(OperatorOps):
         self._emit(Reply(handle, {"ok": True, "recorded": True, "state": trial.state}))
 
     def _op_release(self, body: dict, handle: int, now: float) -> None:
-        """The lease holder hands back an attempt it has not started (it was stopped during its pull):
-        nothing ran, so the trial is queued again, a real one too, and the attempt does not count."""
+        """The lease holder hands back an attempt it has not started (it was stopped during its pull), or a
+        simulation it stopped: nothing moved, so the trial is queued again, a real one too, and the attempt
+        does not count."""
         trial = self.trials.get(body["trial_id"])
         if trial is None:
             self._emit(error_reply(handle, "unknown_trial", f"unknown trial {body['trial_id']!r}"))

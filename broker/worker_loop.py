@@ -7,7 +7,8 @@ sends a heartbeat every `heartbeat` seconds while a trial runs (extending the at
 `ctx.progress(...)`), and re-delivers each result or failure until the broker answers it, so a broker
 restart loses nothing (once stopped, it tries for a short time only: a sim result once more, a real
 trial's result for up to REAL_RESULT_PATIENCE seconds, since the robot walked it). A trial received after
-`stop` was set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next worker. When
+`stop` was set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next worker, and
+so is a simulation that the stop cut short (a real trial stopped midway is `interrupted`, never re-run). When
 the broker says the attempt is no longer wanted (requeued elsewhere, abandoned) `ctx.cancelled` is set;
 `evaluate` may stop early, and whatever it returns is ignored by the broker if another attempt won. A
 second robot worker is refused: `WorkerRefused`.
@@ -28,6 +29,7 @@ from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, valid
 
 log = logging.getLogger("simreal.worker")
 RELEASE_REASON = "the worker was stopped before it started the trial"
+SIM_STOPPED_REASON = "the worker was stopped mid-simulation"
 # Seconds a stopped worker keeps re-delivering the result of a real trial that the broker has not answered
 # (it is restarting, or the network is down): the robot walked it, and a result given up here is a trial
 # the ledger calls `interrupted` and an operator has the robot walk again. A sim result is given up at once.
@@ -93,7 +95,6 @@ def _outcome(ctx: TrialContext, evaluate: Callable[[TrialContext], dict], worker
         return "failure", {**base, "reason": str(exc) or "interrupted", "interrupted": True}
     except Exception as exc:  # noqa: BLE001 - any failure of evaluate is the trial's, with its text as reason
         reason = str(exc) or type(exc).__name__
-        log.warning("trial %s failed: %s", ctx.trial_id, reason)
         return "failure", {**base, "reason": reason[:10_000], "interrupted": False}
     try:
         if not isinstance(out, dict):
@@ -218,11 +219,20 @@ class _Worker:
                         op, fields = _outcome(ctx, self.evaluate, self.name)
                     finally:
                         self.current = None
+                    if op == "failure" and self.fidelity == "sim" and self.stop.is_set():
+                        # A simulation this worker's stop cut short is handed back, not failed: it has no
+                        # effects, and an attempt spent by each Ctrl-C would fail a trial after three stops.
+                        op, fields = "release", {"worker": self.name, "trial_id": a["trial_id"],
+                                                 "attempt": a["attempt"],
+                                                 "reason": f"{SIM_STOPPED_REASON} ({fields['reason'][:200]})"}
+                    elif op == "failure":
+                        log.warning("trial %s %s: %s", a["trial_id"],
+                                    "interrupted" if fields["interrupted"] else "failed", fields["reason"])
                 if op == "release":
-                    # Not started (stopped during the pull, or evaluate saw the stop first): handed back, the
-                    # trial goes to the next worker at once, a real one too (nothing moved); undelivered, its
-                    # lease expires as for a dead worker.
-                    log.info("stopping: releasing trial %s attempt %d unstarted", a["trial_id"], a["attempt"])
+                    # Not started (stopped during the pull, or evaluate saw the stop first), or a simulation
+                    # cut short: handed back, the trial goes to the next worker at once, a real one too (nothing
+                    # moved); undelivered, its lease expires as for a dead worker.
+                    log.info("stopping: handing back trial %s attempt %d", a["trial_id"], a["attempt"])
                     self._deliver(op, fields, patience=min(5.0, a["lease"]))
                     break
                 # a stopped worker gives a real trial's walked result more time than a simulation's

@@ -164,3 +164,43 @@ def test_an_evaluate_that_sees_the_stop_before_starting_hands_the_trial_back(clu
         assert record.state == "queued" and record.reasons == []
         assert [(a["worker"], a["outcome"]) for a in record.attempts] == [
             ("robot-1", "released: the robot worker is stopping; the robot did not move")]
+
+
+def test_a_simulation_its_worker_stops_midway_is_handed_back_uncounted_but_a_real_trial_is_not(cluster, serving):
+    """Ctrl-C on a sim worker mid-trial: the attempt is released (three stops must not fail the trial); the
+    same stop of a robot worker whose evaluate fails is a failure as before (the robot may have moved)."""
+    cluster.start_broker("--lease", "3")
+    started = {"sim": threading.Event(), "real": threading.Event()}
+
+    def evaluate(ctx):
+        started[ctx.fidelity].set()
+        assert ctx.cancelled.wait(10.0)  # the heartbeat thread sets it once the worker is asked to stop
+        raise RuntimeError("cancelled")  # what SimTrialRunner raises when it sees `cancelled`
+
+    with cluster.client() as c:
+        c.create_study("s", STUDY)
+        tids = {}
+        for round_ in range(3):  # three stops of three sim workers mid-trial: still queued, nothing counted
+            tids["sim"] = tids.get("sim") or c.submit("s", "sim", {"x1": 0.5})
+            started["sim"].clear()
+            stop, thread, errors = serving.start("sim", evaluate, f"sim-{round_}")
+            assert started["sim"].wait(10.0)
+            stop.set()
+            thread.join(10.0)
+            assert not thread.is_alive() and not errors
+        record = c.get(tids["sim"])
+        assert record.state == "queued" and record.reasons == []
+        assert [(a["worker"], a["outcome"]) for a in record.attempts] == [
+            (f"sim-{k}", "released: the worker was stopped mid-simulation (cancelled)") for k in range(3)]
+        done = serving.start("sim", lambda ctx: {"cost": 2.0}, "sim-3")
+        assert c.wait(tids["sim"], timeout=10.0).cost == 2.0
+        done[0].set()
+
+        tids["real"] = c.submit("s", "real", {"x1": 0.5})
+        stop, thread, errors = serving.start("real", evaluate, "robot-1")
+        assert started["real"].wait(10.0)
+        stop.set()
+        thread.join(10.0)
+        assert not thread.is_alive() and not errors
+        record = c.get(tids["real"])
+        assert record.state == "failed" and record.reasons == ["attempt 1 on robot-1: cancelled"]
