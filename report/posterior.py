@@ -72,12 +72,14 @@ def line(opt: MultiFidelityEntropySearch, n: int = 201) -> tuple[np.ndarray, np.
 
 
 def slice_pairs(dim: int) -> list[tuple[int, int]]:
-    """Which parameter pairs to plot: the pair itself in 2D, consecutive pairs (P, D per action) beyond."""
+    """Which parameter pairs to plot: the pair itself in 2D, consecutive pairs (P, D per action) beyond; with
+    an odd number of parameters the last one is paired with the one before it, so every one is shown."""
     if dim < 2:
         return []
-    if dim == 2:
-        return [(0, 1)]
-    return [(k, k + 1) for k in range(0, dim - 1, 2)]
+    pairs = [(k, k + 1) for k in range(0, dim - 1, 2)]
+    if dim % 2:
+        pairs.append((dim - 2, dim - 1))
+    return pairs
 
 
 def recommendation_history(run: RunData, checkpoints: int = 25) -> list[dict]:
