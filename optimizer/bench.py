@@ -31,7 +31,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help="3 seeds (full budgets, so the comparison keeps its meaning) and 3 latency repeats")
     parser.add_argument("--workers", type=int, default=2, help="processes for the efficiency runs")
-    parser.add_argument("--out", default="bench_results/optimizer", help="directory for JSON and PNG results")
+    parser.add_argument("--out", default="runs/bench-optimizer", help="directory for JSON and PNG results")
     parser.add_argument("--json", action="store_true", help="print only the JSON summary")
 
 
