@@ -10,7 +10,9 @@ is killed hard: each holds the read end of a *lifeline*, a pipe whose write end 
 When the parent is gone — however it died — the child reads EOF, sends itself SIGTERM (its own orderly
 stop: a robot worker stops its trial safely and reports it `interrupted`) and, if it has not exited
 `kill_after` seconds later, SIGKILL. A child may also hold the lifelines of others (`outlives`): those see
-EOF only when the parent and it are gone, so an orphaned `simreal run` still stops in its order.
+EOF only when the parent and it are gone, so an orphaned `simreal run` still stops in its order. A child
+started again after others were (`simreal run` restarts a dead broker) cannot be given to those others to
+hold; it is told their pids instead (`after`) and, orphaned, waits for them to end, up to `grace` seconds.
 """
 from __future__ import annotations
 
@@ -36,24 +38,29 @@ def endpoint(port: int) -> str:
     return f"tcp/127.0.0.1:{port}"
 
 
-# The child's first code: watch the lifeline (argv: read fd, kill_after, held fds), then `simreal ARGS`.
+# The child's first code: watch the lifeline (argv: read fd, kill_after, held fds, pids to wait for, their
+# grace), then `simreal ARGS`.
 _BOOT = "from simreal.broker.processes import _child_main; _child_main()"
 
 
 def spawn(args: Sequence[str], log_path: str | None = None, env: dict | None = None, *,
-          outlives: Sequence[subprocess.Popen] = (), kill_after: float = 5.0) -> subprocess.Popen:
+          outlives: Sequence[subprocess.Popen] = (), kill_after: float = 5.0,
+          after: Sequence[subprocess.Popen] = (), grace: float = 0.0) -> subprocess.Popen:
     """`simreal ARGS...` as a child process in a session of its own, its stderr to `log_path` (or
     discarded), tied to this process by a lifeline (module docstring). It holds the lifelines of
     `outlives` (children of this module's `spawn`), which therefore stop only after it when this process dies.
-    Orphaned, it gets SIGTERM, and SIGKILL `kill_after` seconds later."""
+    Orphaned, it waits up to `grace` seconds for the processes `after` to end, then gets SIGTERM, and SIGKILL
+    `kill_after` seconds later."""
     held = [proc.lifeline.fd for proc in outlives if getattr(proc, "lifeline", None) is not None
             and proc.lifeline.fd >= 0]
+    waits = [str(proc.pid) for proc in after if proc.poll() is None]
     err = open(log_path, "ab") if log_path else subprocess.DEVNULL
     read_end, write_end = os.pipe()  # both non-inheritable: no other child gets them
     try:
         proc = subprocess.Popen(
             [sys.executable, "-c", _BOOT, str(read_end), f"{kill_after:g}", ",".join(map(str, held)) or "-",
-             *args], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env,
+             ",".join(waits) or "-", f"{grace:g}", *args],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=err, env=env,
             start_new_session=True, pass_fds=(read_end, *held))
     except BaseException:
         os.close(write_end)
@@ -84,27 +91,50 @@ def _child_main() -> None:
     """In the child: start the lifeline's watcher, then run `simreal ARGS` as `python -m simreal.cli` would."""
     import threading
 
-    read_end, kill_after, held, args = int(sys.argv[1]), float(sys.argv[2]), sys.argv[3], sys.argv[4:]
+    read_end, kill_after, held, waits, grace = (int(sys.argv[1]), float(sys.argv[2]), sys.argv[3], sys.argv[4],
+                                                float(sys.argv[5]))
+    args = sys.argv[6:]
     for fd in [] if held == "-" else map(int, held.split(",")):
         os.set_inheritable(fd, False)  # held for this process alone, not for its own children
     os.set_inheritable(read_end, False)
-    threading.Thread(target=_watch_lifeline, args=(read_end, kill_after), name="lifeline", daemon=True).start()
+    pids = [] if waits == "-" else [int(pid) for pid in waits.split(",")]
+    threading.Thread(target=_watch_lifeline, args=(read_end, kill_after, pids, grace), name="lifeline",
+                     daemon=True).start()
     from simreal.cli.main import main
 
     sys.argv = ["simreal", *args]
     sys.exit(main(args))
 
 
-def _watch_lifeline(fd: int, kill_after: float) -> None:
-    """Block until the parent (and whoever else holds this lifeline) is gone, then stop this process."""
+def _watch_lifeline(fd: int, kill_after: float, after: Sequence[int] = (), grace: float = 0.0) -> None:
+    """Block until the parent (and whoever else holds this lifeline) is gone, and the processes `after` too
+    (for `grace` seconds at most), then stop this process."""
     try:
         while os.read(fd, 4096):  # nobody writes: this returns b"" (EOF) when the last write end closes
             pass
     except OSError:
         pass
+    deadline = time.monotonic() + grace
+    while any(map(pid_alive, after)) and time.monotonic() < deadline:
+        time.sleep(0.1)
     os.kill(os.getpid(), signal.SIGTERM)
     time.sleep(kill_after)
     os.kill(os.getpid(), signal.SIGKILL)
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, ended but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # it exists, under another user
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"  # the state follows the command's ")"
+    except (OSError, IndexError):
+        return False
 
 
 def start_broker(port: int, ledger: str, *extra: str, log_path: str | None = None) -> subprocess.Popen:

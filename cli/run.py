@@ -12,7 +12,8 @@ The children run in sessions of their own (broker/processes.py), so Ctrl-C reach
 which stops them by pid in the documented order: the robot worker first (it stops its trial safely and
 reports it `interrupted`), then the fake robot, the sim workers, the broker last. Killed hard, this process
 leaves no child behind: each child holds a lifeline to it and the lifelines of the roles started before
-its own, so orphaned they stop by themselves in the same order.
+its own, so orphaned they stop by themselves in the same order (a child started again, a crashed broker,
+waits for the pids of the later roles instead).
 """
 from __future__ import annotations
 
@@ -125,8 +126,11 @@ class Processes:
 
         index = next((i for i, (group_role, _) in enumerate(self.groups) if group_role == role), len(self.groups))
         earlier = [p for _, procs in self.groups[:index] for p in procs]
+        # started again after later roles: they cannot hold its lifeline, so it waits for their pids instead
+        later = [(r, p) for r, procs in self.groups[index + 1:] for p in procs]
         proc = spawn(argv, str(self.logs / f"{name}.log"), outlives=earlier,
-                     kill_after=STOP_TIMEOUT.get(role, DEFAULT_STOP_TIMEOUT))
+                     kill_after=STOP_TIMEOUT.get(role, DEFAULT_STOP_TIMEOUT), after=[p for _, p in later],
+                     grace=max((STOP_TIMEOUT.get(r, DEFAULT_STOP_TIMEOUT) for r, _ in later), default=0.0))
         if index < len(self.groups):
             self.groups[index][1].append(proc)
         else:
@@ -144,9 +148,9 @@ class Processes:
 
     def restart(self, proc: subprocess.Popen) -> subprocess.Popen:
         """A dead child started again with the same arguments, in its place among its role's. (The children
-        of later roles held the dead one's lifeline, not the new one's: should this process be killed hard
-        afterwards, a restarted broker stops without waiting for them. They then find no broker to report
-        to, which a resume reads from the ledger as after any lost worker.)"""
+        of later roles held the dead one's lifeline and cannot be given the new one's: should this process be
+        killed hard afterwards, a restarted broker waits for their pids to end, up to their stop timeouts,
+        so that the robot worker's last result still reaches it.)"""
         role, name, argv = self.started.pop(proc.pid)
         proc.lifeline.close()  # type: ignore[attr-defined]  # it is dead: nothing holds its place any more
         for group_role, procs in self.groups:

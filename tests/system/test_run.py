@@ -10,6 +10,8 @@
   run stops the robot worker first, and its trial is recorded `interrupted`, not lost; every child is gone.
 - `simreal run` killed hard (SIGKILL): no child outlives it, and the broker outlives the robot worker, so
   the trial the robot had is recorded.
+- The same after the run started its broker again (it had crashed): the new broker, whose lifeline the
+  robot worker does not hold, waits for the robot worker's pid.
 - `simreal run --out DIR` resumes with the seed and the schedule the run had (DIR/run.json); a
   contradicting --seed is refused.
 """
@@ -237,6 +239,38 @@ def test_a_run_killed_hard_leaves_no_child_and_the_robots_trial_is_recorded(tmp_
             time.sleep(0.2)
         assert not any(_alive(pid) for pid in children), "a child outlived the run"
         # the robot worker stopped (and reported) before the broker did
+        record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
+        assert record.state in ("done", "interrupted"), (record.state, record.reasons)
+    finally:
+        _end(run)
+        _stop_leftovers(children)
+
+
+def test_a_broker_started_again_still_outlives_the_robot_worker_when_the_run_is_killed_hard(tmp_path):
+    # The robot worker held the first broker's lifeline, not the new one's: the new broker waits for its pid.
+    out = tmp_path / "run"
+    run = _run_forrester(out, free_port(), "forrester", "-k", "1", "--function-delay", "0.2", "6")
+    children: list[int] = []
+    try:
+        first = _wait_for_real_trial(run, out, timeout=120, walking_s=1.0)
+        broker = int(re.search(r"started broker \(pid (\d+)\)", (out / "run.log").read_text()).group(1))
+        os.kill(broker, signal.SIGKILL)  # a crash of the run's broker (started by this test through the run)
+        deadline = time.monotonic() + 120
+        while True:  # the first real trial done through the new broker, the next one walking
+            trials = read_ledger(str(out / "ledger.sqlite"))[1]
+            if any(t.trial_id == first and t.state == "done" for t in trials):
+                break
+            assert run.poll() is None and time.monotonic() < deadline, "the run did not go on"
+            time.sleep(0.2)
+        walking = _wait_for_real_trial(run, out, timeout=120, walking_s=1.0)
+        children = _children(out)
+        assert len(children) == 4 and broker in children  # broker, function sim worker, robot worker, new broker
+        run.kill()  # SIGKILL: no stop code of its own runs
+        run.wait()
+        deadline = time.monotonic() + 60
+        while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in children), "a child outlived the run"
         record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
         assert record.state in ("done", "interrupted"), (record.state, record.reasons)
     finally:
