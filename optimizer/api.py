@@ -239,8 +239,8 @@ class MultiFidelityEntropySearch:
     def tell_refused(self, x: Any) -> None:
         """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic
         simulation (workers/sim/safety_check.py), so the robot did not walk. The safe set keeps the ball of
-        radius r/2 around x out; the cost GP learns nothing (there was no walk). With
-        `refused_fall_evidence` the fall model also takes it as what it is, a simulation that fell at x
+        radius r/2 (REFUSED_RADIUS without a step r) around x out; the cost GP learns nothing (there was no
+        walk). With `refused_fall_evidence` the fall model also takes it as what it is, a simulation that fell at x
         (δ = 0: it raises the robot's P(fall) through k_sim, less than a fall of the robot itself would).
         A pending real point at x is dropped."""
         u = self._to_unit(x)

@@ -45,15 +45,17 @@ walk that stood there is a new anchor one step nearer the cliff. μ_real rather 
 cost, because the minimum of single noisy walks is a lucky one (σ ≈ 3.5 per walk).
 
 A candidate that the pre-trial check refused (it fell in the pessimistic simulation,
-workers/sim/safety_check.py) leaves S with a ball of radius r/2 around it: the acquisition's argmax
-barely moves when nothing but a fall label changed, and asking the same gains again would be refused
-again.
+workers/sim/safety_check.py) leaves S with a ball of radius r/2 around it (without a step, of
+REFUSED_RADIUS): the acquisition's argmax barely moves when nothing but a fall label changed, and asking
+the same gains again would be refused again.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+REFUSED_RADIUS = 0.05  # unit cube: the ball a refused candidate leaves S with where no step r sets it (r/2)
 
 
 @dataclass(frozen=True)
@@ -121,7 +123,7 @@ class SafeRealRegion:
                  refused: np.ndarray | None = None) -> np.ndarray:
         """Boolean mask: which points u (C, d) are in S without S₀ (bound and step); `stood`: the unit-cube
         points of the real trials that did not fall (with S₀, the anchors of the step); `refused`: the
-        unit-cube points the pre-trial check refused (none within r/2 of them)."""
+        unit-cube points the pre-trial check refused (none within r/2 of them, REFUSED_RADIUS without r)."""
         u = np.atleast_2d(u)
         ok = self.upper_bound(post, u) <= self.max_cost
         if self.step is not None:
@@ -130,7 +132,8 @@ class SafeRealRegion:
                 return np.zeros(len(u), bool)
             near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
             ok &= near
-            if refused is not None and np.size(refused):
-                rf = np.atleast_2d(refused)
-                ok &= ((u[:, None, :] - rf[None, :, :]) ** 2).sum(-1).min(1) > (self.step / 2) ** 2
+        if refused is not None and np.size(refused):
+            rf = np.atleast_2d(refused)
+            radius = self.step / 2 if self.step is not None else REFUSED_RADIUS
+            ok &= ((u[:, None, :] - rf[None, :, :]) ** 2).sum(-1).min(1) > radius ** 2
         return ok

@@ -10,9 +10,9 @@ MODEL = dict(lengthscale_fraction=0.25, sigma_sim=20.0, sigma_error=15.0, mean_s
              noise_sim=0.5, noise_error=1.0, n_starts=64, n_representers=30, n_innovations=50)
 
 
-def _opt(**kw):
+def _opt(safe_step=0.15, **kw):
     opt = MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}, 0, safe_cost_limit=45.0,
-                                     safe_confidence=2.0, safe_starts=[[0.35]], safe_step=0.15, **MODEL, **kw)
+                                     safe_confidence=2.0, safe_starts=[[0.35]], safe_step=safe_step, **MODEL, **kw)
     for x in np.linspace(0.0, 1.0, 12):
         opt.tell([x], "sim", 20.0 + 60.0 * (x - 0.8) ** 2)
     opt.tell([0.35], "real", 30.0)
@@ -59,6 +59,21 @@ def test_without_fall_evidence_a_refusal_only_keeps_its_ball_out():
     plain.withdraw(plain_s)
     plain.tell_refused(plain_s.x)
     assert plain.fall_probability([[x]])[0] > before[1]  # the default also tells the fall model
+
+
+def test_without_a_step_a_refused_candidate_still_leaves_its_ball_out_and_is_not_asked_again():
+    from simreal.optimizer.safety import REFUSED_RADIUS
+
+    opt = _opt(safe_step=None, refused_fall_evidence=False)  # only the ball can keep it out
+    s = opt.ask(fidelity="real", max_fall_probability=0.2)
+    x = float(s.x[0])
+    post = opt.gp.posterior()
+    probe = np.array([[x], [x + 0.9 * REFUSED_RADIUS], [x - 0.9 * REFUSED_RADIUS]])
+    assert opt.safety.contains(post, probe, opt._stood(), opt._refused_unit()).all()  # in S before
+    opt.withdraw(s)
+    opt.tell_refused(s.x)
+    assert not opt.safety.contains(post, probe, opt._stood(), opt._refused_unit()).any()
+    assert abs(float(opt.ask(fidelity="real", max_fall_probability=0.2).x[0]) - x) > REFUSED_RADIUS
 
 
 def test_refusing_every_candidate_leaves_no_safe_real_point():
