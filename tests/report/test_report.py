@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from report_markdown import run_rows
 from simreal.cli.main import main as simreal_main
 
 pytestmark = pytest.mark.slow
@@ -110,15 +111,6 @@ def _ledger_counts(run_dir: Path) -> dict:
     return out
 
 
-def _run_table(report: str) -> dict[str, str]:
-    rows = {}
-    for line in report.split("## Run", 1)[1].split("##", 1)[0].splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 2 and cells[0]:
-            rows[cells[0]] = cells[1]
-    return rows
-
-
 def _figures(report: str, run_dir: Path) -> list[Path]:
     import re
 
@@ -135,7 +127,7 @@ def _assert_pngs(paths: list[Path]) -> None:
 
 
 def _assert_counts_match(report: str, run_dir: Path) -> None:
-    counts, table = _ledger_counts(run_dir), _run_table(report)
+    counts, table = _ledger_counts(run_dir), run_rows(report)
     for fid in ("sim", "real"):
         assert table[f"{fid} trials done"].split()[0] == str(counts["done"][fid])
         assert table[f"falls in {fid} trials"] == str(counts["falls"][fid])
@@ -157,7 +149,7 @@ def _assert_timing_matches(report: str, run_dir: Path) -> None:
         db.close()
     assert rows and all(r["cycles"] >= 200 for r in rows), rows  # a 2 s walk at 100 Hz, and its ramp
     late, cycles = sum(r["late_cycles"] for r in rows), sum(r["cycles"] for r in rows)
-    row = _run_table(report)["real trials' 100 Hz cycles late"]
+    row = run_rows(report)["real trials' 100 Hz cycles late"]
     assert row.startswith(f"{late:.0f} of {cycles:.0f} ("), row
     assert f"{sum(r['late_cycles'] > 0 for r in rows)} of {len(rows)} trials had any" in row, row
 
@@ -240,7 +232,7 @@ def test_function_report_degrades_to_1d(function_run: Path) -> None:
     assert "phase.png" not in report and not (function_run / "evaluation.json").exists()
     assert "f_real at the recommendation" in report
     _assert_counts_match(report, function_run)
-    assert "real trials' 100 Hz cycles late" not in _run_table(report)  # a function has no 100 Hz loop
+    assert "real trials' 100 Hz cycles late" not in run_rows(report)  # a function has no 100 Hz loop
 
 
 def test_bad_folder_is_a_clear_error(tmp_path: Path, capsys) -> None:

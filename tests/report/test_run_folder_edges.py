@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from report_markdown import run_rows
 from simreal.cli.main import main as simreal_main
 from simreal.report.posterior import rebuild
 from simreal.report.run_data import load_run
@@ -39,15 +40,6 @@ def _rows(run_dir: Path) -> dict[str, str]:
     return dict(run_table(load_run(run_dir), None))
 
 
-def _report_rows(report: str) -> dict[str, str]:
-    rows = {}
-    for line in report.split("## Run", 1)[1].split("##", 1)[0].splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 2 and cells[0]:
-            rows[cells[0]] = cells[1]
-    return rows
-
-
 def test_a_result_from_an_earlier_stop_is_not_shown_as_the_runs(tmp_path: Path, capsys) -> None:
     """Stopped by the operator after 20 results, resumed, killed hard after 30: result.json is the first
     stop's. Its stopping reason and recommendation are not the run's: the report says so and recommends
@@ -61,7 +53,7 @@ def test_a_result_from_an_earlier_stop_is_not_shown_as_the_runs(tmp_path: Path, 
     assert simreal_main(["report", str(out), "--no-walks"]) == 0
     capsys.readouterr()
     report = (out / "report.md").read_text()
-    rows = _report_rows(report)
+    rows = run_rows(report)
     assert rows["iterations (results told)"] == "30"
     assert not rows["stopped by"].startswith("stopped by the operator")
     assert "20" in rows["stopped by"] and "30" in rows["stopped by"]  # from which stop, against the ledger
@@ -112,7 +104,7 @@ def test_done_trials_without_a_finite_cost_are_named_not_a_traceback(tmp_path: P
     code = simreal_main(["report", str(out), "--no-walks"])
     err = capsys.readouterr().err
     assert code == 0, err
-    rows = _report_rows((out / "report.md").read_text())
+    rows = run_rows((out / "report.md").read_text())
     assert rows["iterations (results told)"] == "10"
     assert rows["sim trials done"].split()[0] == "10"  # the told ones; the two others named apart
     assert "2" in rows["sim trials done"].split(" ", 1)[1]
@@ -127,7 +119,7 @@ def test_a_recommendation_outside_the_safe_set_is_flagged(tmp_path: Path, capsys
     (out / "result.json").unlink()
     assert simreal_main(["report", str(out), "--no-walks"]) == 0
     capsys.readouterr()
-    rows = _report_rows((out / "report.md").read_text())
+    rows = run_rows((out / "report.md").read_text())
     assert rows["falls in real trials"] == "12"
     assert rows["recommendation in the robot's safe set"].startswith("no")
     assert json.loads((out / "report.json").read_text())["recommendation"]["in_safe_set"] is False
@@ -138,5 +130,5 @@ def test_a_recommendation_inside_the_safe_set_says_so(tmp_path: Path, capsys) ->
     (out / "result.json").unlink()
     assert simreal_main(["report", str(out), "--no-walks"]) == 0
     capsys.readouterr()
-    rows = _report_rows((out / "report.md").read_text())
+    rows = run_rows((out / "report.md").read_text())
     assert rows["recommendation in the robot's safe set"] == "yes"
