@@ -39,9 +39,9 @@ def _ints(text: str) -> list[int]:
     try:
         vals = [int(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"expected comma-separated integers, got {text!r}") from None
+        raise SystemExit(f"error: expected comma-separated integers, got {text!r}") from None
     if not vals or min(vals) < 1:
-        raise SystemExit(f"expected positive integers, got {text!r}")
+        raise SystemExit(f"error: expected positive integers, got {text!r}")
     return vals
 
 
@@ -135,13 +135,13 @@ def _plot_latency(result: dict[str, Any], out: Path) -> list[str]:
 
 def run(args: argparse.Namespace) -> int:
     if args.seeds < 1 or args.repeats < 1 or args.budget_scale <= 0 or args.workers < 1:
-        raise SystemExit("--seeds, --repeats and --workers must be >= 1 and --budget-scale > 0")
+        raise SystemExit("error: --seeds, --repeats and --workers must be >= 1 and --budget-scale > 0")
     from simreal.workers.function.functions import FUNCTIONS
 
     functions = [f.strip() for f in args.functions.split(",") if f.strip()]
     unknown = [f for f in functions if f not in FUNCTIONS]
     if unknown or not functions:
-        raise SystemExit(f"unknown functions {unknown}: expected some of {sorted(FUNCTIONS)}")
+        raise SystemExit(f"error: unknown functions {unknown}: expected some of {sorted(FUNCTIONS)}")
     seeds, scale, repeats = args.seeds, args.budget_scale, args.repeats
     if args.quick:
         seeds, repeats = min(seeds, 3), min(repeats, 3)
