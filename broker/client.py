@@ -115,6 +115,10 @@ class Client:
         reply = self._call("status")
         return {k: v for k, v in reply.items() if k not in ("ok", "v")}
 
+    def studies(self) -> list[str]:
+        """The names of the broker's studies, sorted."""
+        return sorted(self.status().get("studies", []))
+
     def retry(self, trial_id: str) -> None:
         """Queue an interrupted, failed or abandoned trial again (attempt + 1)."""
         self._call("retry", trial_id=trial_id)

@@ -15,15 +15,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON")
 
 
+def _alive(worker: dict, lease: float | None) -> str:
+    """yes, no, or silent: alive at the broker (its liveliness token is there) but it has sent nothing for
+    longer than a lease, though a live worker pulls or heartbeats several times a lease: frozen (SIGSTOP),
+    hung, or a robot worker waiting at its operator's prompt. The token alone cannot tell."""
+    if not worker["alive"]:
+        return "no"
+    seen = worker.get("last_seen_s")
+    return "silent" if seen is not None and lease is not None and seen > lease else "yes"
+
+
+def _seen(seconds: float | None) -> str:
+    return "-" if seconds is None else f"{seconds:.0f} s ago" if seconds >= 10 else f"{seconds:.1f} s ago"
+
+
 def format_status(status: dict) -> str:
     lines = [f"robot worker: {status.get('robot') or '-'}    lease: {status.get('lease')} s", "",
-             f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':5} {'CURRENT':22} PROGRESS"]
+             f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':6} {'SEEN':10} {'CURRENT':22} PROGRESS"]
     for w in status["workers"]:
         progress = f"{100 * w['progress']:.0f}%" if w["current"] else ""
         if w.get("message") and w["current"]:
             progress += f" {w['message']}"
-        lines.append(f"{w['name']:32} {w['fidelity']:8} {'yes' if w['alive'] else 'no':5} "
-                     f"{w['current'] or '-':22} {progress}")
+        lines.append(f"{w['name']:32} {w['fidelity']:8} {_alive(w, status.get('lease')):6} "
+                     f"{_seen(w.get('last_seen_s')):10} {w['current'] or '-':22} {progress}")
     lines += ["", f"{'STUDY':24} " + " ".join(f"{s:>11}" for s in STATES)]
     for study in sorted(set(status.get("studies", [])) | set(status["counts"])):
         per = status["counts"].get(study, {})

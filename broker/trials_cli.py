@@ -105,10 +105,14 @@ class LedgerReader:
         import sqlite3
         from simreal.broker.ledger import read_ledger
         try:
-            _, trials = read_ledger(path)
+            studies, trials = read_ledger(path)
         except (OSError, sqlite3.DatabaseError) as exc:
             raise BrokerError("ledger", f"cannot read ledger {path}: {exc}") from None
         self._records = [TrialRecord.from_dict(t.record()) for t in trials]
+        self._studies = sorted(studies)
+
+    def studies(self) -> list[str]:
+        return self._studies
 
     def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
         return [r for r in self._records if study in (None, r.study) and state in (None, r.state)]
@@ -156,9 +160,21 @@ def run(args: argparse.Namespace) -> int:
         return 1
 
 
+def _trials(c: Client | LedgerReader, args: argparse.Namespace) -> list[TrialRecord]:
+    """The trials `list` and `export` show; an unknown --study is an error: "no trials" for a mistyped name
+    would read as a study that has not run."""
+    records = c.trials(args.study, args.state)
+    if not records and args.study is not None:
+        studies = c.studies()
+        if args.study not in studies:
+            raise BrokerError("unknown_study", f"unknown study {args.study!r}; the ledger holds "
+                                               f"{', '.join(studies) or 'no study'}")
+    return records
+
+
 def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
     if args.action == "list":
-        records = c.trials(args.study, args.state)
+        records = _trials(c, args)
         if args.json:
             print(json.dumps([r.to_dict() for r in records], indent=1))
         else:
@@ -173,7 +189,7 @@ def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
         c.abandon(args.trial_id, args.reason)
         print(f"trial {args.trial_id} abandoned")
     elif args.action == "export":
-        text = export(c.trials(args.study, args.state), args.format)
+        text = export(_trials(c, args), args.format)
         if args.output:
             with open(args.output, "w", encoding="utf-8", newline="") as fh:
                 fh.write(text)
@@ -184,7 +200,16 @@ def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
         if not args.wait:
             print(json.dumps({"trial_id": tid}) if args.json else tid)
             return 0
-        record = c.wait(tid)
+        # The wait may be long (a real trial waits for the robot) and Ctrl-C ends the wait, not the trial: the
+        # operator needs its id now, not only with its result.
+        print(f"trial {tid} submitted; waiting for its result (Ctrl-C stops waiting, the trial stays)",
+              file=sys.stderr, flush=True)
+        try:
+            record = c.wait(tid)
+        except KeyboardInterrupt:
+            print(f"stopped waiting; trial {tid} was not finished and goes on (queued or running): "
+                  f"`simreal trials abandon {tid}` gives it up", file=sys.stderr)
+            return 130
         print(json.dumps(record.to_dict(), indent=1) if args.json else _show(record))
         return 0 if record.state == "done" else 1
     return 0

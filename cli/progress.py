@@ -2,11 +2,14 @@
 update elsewhere (a log file, CI)."""
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from typing import TextIO
 
 from simreal.optimizer.daemon import Snapshot
+
+log = logging.getLogger("simreal.progress")
 
 STATES = ("queued", "running", "done", "failed", "interrupted", "abandoned")
 
@@ -69,10 +72,12 @@ def one_line(snap: Snapshot) -> str:
 
 
 class Display:
-    """Redraws at most every `interval` seconds (always for the final snapshot)."""
+    """Redraws at most every `interval` seconds (always for the final snapshot). A stream that can no longer
+    be written (its pipe's reader exited, its terminal hung up) ends the display, not the study: the run's
+    state is in its ledger and logs."""
 
     def __init__(self, stream: TextIO = sys.stdout, interval: float = 1.0) -> None:
-        self.stream = stream
+        self.stream: TextIO | None = stream
         self.interval = interval
         self.tty = stream.isatty()
         self._last = 0.0
@@ -80,15 +85,19 @@ class Display:
 
     def __call__(self, snap: Snapshot) -> None:
         now = time.monotonic()
-        if snap.stopped_by is None and now - self._last < self.interval:
+        if self.stream is None or (snap.stopped_by is None and now - self._last < self.interval):
             return
         self._last = now
         if self.tty:
-            self.stream.write("\x1b[H\x1b[J" + render(snap) + "\n")
+            text = "\x1b[H\x1b[J" + render(snap) + "\n"
         else:
             line = one_line(snap)
             if line == self._last_line:
                 return
-            self._last_line = line
-            self.stream.write(line + "\n")
-        self.stream.flush()
+            self._last_line, text = line, line + "\n"
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except OSError as exc:  # BrokenPipeError, EIO: nobody reads it any more
+            log.warning("the progress display stopped: its output cannot be written (%s); the run goes on", exc)
+            self.stream = None

@@ -166,7 +166,15 @@ def load_run(run_dir: Path | str) -> RunData:
     seed = options.get("seed", result.get("seed", 0))
     run = RunData(run_dir=run_dir, study=study, trials=rows, seed=int(seed) if isinstance(seed, int) else 0)
     told, n_done = result.get("iterations"), len(run.done) + len(run.no_cost)
-    if isinstance(told, int) and told != n_done:
+    if isinstance(told, int) and told > n_done:
+        # The daemon tells each done trial once and done is final: a ledger with fewer is older than result.json,
+        # not a resumed run - typically ledger.sqlite copied while the broker ran, without its -wal file.
+        run.result_note = (f"the ledger holds {n_done} results, fewer than the {told} that result.json "
+                           f"({result.get('stopped_by')}) was written after: the ledger is older than result.json "
+                           f"(ledger.sqlite copied while the broker ran, without its -wal file, misses the last "
+                           f"commits; copy it with the broker stopped); result.json's stop and recommendation are "
+                           f"not used")
+    elif isinstance(told, int) and told != n_done:
         # A run stopped (result.json written), resumed and not finished since (killed), or a trial that
         # finished after the daemon wrote it: its stopping point and recommendation are not the ledger's.
         run.result_note = (f"result.json is from an earlier stop ({result.get('stopped_by')} after {told} "
