@@ -6,6 +6,7 @@ replier died returns zero replies and no error, and a router restart is healed b
 from __future__ import annotations
 
 import logging
+import re
 import threading
 import time
 from typing import Any
@@ -18,6 +19,9 @@ from simreal.protocol.messages import ProtocolError, decode_reply, request
 
 log = logging.getLogger("simreal.link")
 WAIT_NOTICE_S = 5.0  # a session that has not opened for this long is said to be waiting (once)
+# A session's handshake with a deadline: at most the time left, but not below MIN (a remote broker over TLS
+# needs some), nor above Zenoh's own default.
+MIN_OPEN_TIMEOUT_S, OPEN_TIMEOUT_S = 0.5, 10.0
 
 
 class BrokerError(RuntimeError):
@@ -45,18 +49,25 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
     delay = 0.05
     started, noticed = time.monotonic(), False
     while True:
+        # with a deadline, the handshake may not outlast it (Zenoh's own 10 s against a frozen broker)
+        left = None if deadline is None else min(OPEN_TIMEOUT_S, max(MIN_OPEN_TIMEOUT_S, deadline - time.monotonic()))
         try:
-            return zenoh.open(client_config(connect, zenoh_config))
+            return zenoh.open(client_config(connect, zenoh_config, open_timeout=left))
         except zenoh.ZError as exc:
             config_error = exc
         if (deadline is not None and time.monotonic() >= deadline) or (stop is not None and stop.is_set()):
-            raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {config_error}")
+            raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {_plain(config_error)}")
         if deadline is None and not noticed and time.monotonic() - started >= WAIT_NOTICE_S:
             log.warning("no broker answers at %s yet (not started yet, or a wrong address or port?); still "
                         "trying", ", ".join(connect) if isinstance(connect, (list, tuple)) else connect)
             noticed = True
         time.sleep(delay)
         delay = min(delay * 1.5, 0.5)
+
+
+def _plain(error: Exception | None) -> str:
+    """Zenoh's error text without the Rust source location it ends with (" at /root/.cargo/...rs:447.")."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(error))
 
 
 def call_once(session: zenoh.Session, op: str, fields: dict, timeout: float) -> dict | None:

@@ -53,9 +53,15 @@ def _common(config: zenoh.Config) -> None:
     config.insert_json5("scouting/delay", "0")
 
 
-def client_config(connect: str | list[str] | None = None, zenoh_config: str | None = None) -> zenoh.Config:
-    """A client-mode session that dials the broker and re-dials quickly after it restarts."""
+def client_config(connect: str | list[str] | None = None, zenoh_config: str | None = None,
+                  open_timeout: float | None = None) -> zenoh.Config:
+    """A client-mode session that dials the broker and re-dials quickly after it restarts. `open_timeout`:
+    seconds the session's handshake may take at most (Zenoh's default is 10 s, which a broker that accepts
+    the connection but does not answer, frozen or overloaded, makes every open wait)."""
     config = _base(zenoh_config)
+    if open_timeout is not None:  # never longer than the lab's own config says
+        ms = min(max(1, int(open_timeout * 1000)), int(json.loads(config.get_json("transport/unicast/open_timeout"))))
+        config.insert_json5("transport/unicast/open_timeout", str(ms))
     config.insert_json5("mode", '"client"')
     config.insert_json5("connect/endpoints", json.dumps(connect_endpoints(connect, config)))
     config.insert_json5(

@@ -102,3 +102,21 @@ def test_status_tells_a_frozen_worker_from_a_live_one(cluster):
     frozen_line = lines["fw-frozen"].split()
     assert frozen_line[2] == "silent" and frozen_line[4:6] == ["s", "ago"], text
     assert status["lease"] < float(frozen_line[3]) <= seen["fw-frozen"], text  # how long: since before the text
+
+
+def test_status_against_a_frozen_broker_ends_within_its_timeout(cluster):
+    """A SIGSTOPped broker accepts the TCP connection (the kernel does) but never answers the session's
+    handshake: `status --timeout 1` waited for Zenoh's own 10 s handshake timeout (11 s in all) before it
+    said anything; it must end within its --timeout and the interpreter's start."""
+    broker = cluster.start_broker()
+    assert cluster.cli("status", "--connect", cluster.endpoint).returncode == 0
+    os.kill(broker.pid, signal.SIGSTOP)
+    try:
+        started = time.monotonic()
+        out = cluster.cli("status", "--timeout", "1", "--connect", cluster.endpoint)
+        elapsed = time.monotonic() - started
+    finally:
+        os.kill(broker.pid, signal.SIGCONT)
+    assert out.returncode == 1 and out.stderr.startswith("error: cannot open a Zenoh session to the broker"), out
+    assert ".rs:" not in out.stderr, out.stderr  # Zenoh's source location is no help to an operator
+    assert elapsed < 6.0, f"status took {elapsed:.1f} s with --timeout 1"
