@@ -314,8 +314,8 @@ def run(args: argparse.Namespace) -> int:
                     # reconnect and re-deliver, the daemon rebuilds from it, and nothing is lost.
                     offset = _log_size(logs / f"{name}.log")
                     new = procs.restart(proc)
-                    print(f"simreal run: {what}; started it again (pid {new.pid}, restart "
-                          f"{procs.restarts[name]} of {MAX_RESTARTS}; see {logs / (name + '.log')})", flush=True)
+                    notice(f"simreal run: {what}; started it again (pid {new.pid}, restart "
+                           f"{procs.restarts[name]} of {MAX_RESTARTS}; see {logs / (name + '.log')})")
                     log.warning("%s; restarted as pid %d", what, new.pid)
                     if role == "broker":
                         _wait_for_broker(new, logs / f"{name}.log", offset, connect, timeout=60.0, stop=stop.is_set)
@@ -348,6 +348,15 @@ def run(args: argparse.Namespace) -> int:
     if code == 0 and not args.no_report:
         _report(out)
     return code
+
+
+def notice(text: str) -> None:
+    """A line for the operator mid-run: on stdout, and in the log alone when stdout can no longer be written
+    (its pipe's reader exited, its terminal hung up): a lost notice must not end the study."""
+    try:
+        print(text, flush=True)
+    except OSError as exc:
+        log.warning("%s (stdout cannot be written: %s)", text, exc)
 
 
 def _report(out: Path) -> None:

@@ -59,3 +59,26 @@ def test_a_working_display_writes_each_new_line_once():
     with os.fdopen(read) as reader:
         lines = reader.read().splitlines()
     assert len(lines) == 2 and lines[1].endswith("stopped: entropy"), lines
+
+
+def test_a_notice_of_simreal_run_on_a_dead_stdout_goes_to_the_log(monkeypatch, caplog):
+    """`simreal run`'s own lines mid-run (a restarted broker or sim worker) took the run down with the
+    display's stream; they go to its log instead."""
+    import sys
+
+    from simreal.cli.run import notice
+
+    stream, cut = _pipe()
+    try:
+        cut()
+        monkeypatch.setattr(sys, "stdout", stream)
+        with caplog.at_level(logging.WARNING, logger="simreal.run"):
+            notice("simreal run: broker (broker) pid 1 exited with -9; started it again")
+        assert [r.getMessage().split(" (stdout")[0] for r in caplog.records] == [
+            "simreal run: broker (broker) pid 1 exited with -9; started it again"]
+    finally:
+        monkeypatch.undo()
+        try:
+            stream.close()
+        except OSError:
+            pass
