@@ -40,6 +40,14 @@ def run(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    # checked here, not at the first trial: a bad baud failed every trial at the port (0 is the tty's
+    # hang-up, B0), and --max-trials 0 or less served nothing without a word
+    if args.baud <= 0:
+        print(f"error: --baud {args.baud}: must be a positive rate (the CM730's is 1000000)", file=sys.stderr)
+        return 2
+    if args.max_trials is not None and args.max_trials < 1:
+        print(f"error: --max-trials {args.max_trials}: must be at least 1", file=sys.stderr)
+        return 2
     try:
         limits = dict(parse_limit(text) for text in args.limit)
     except ValueError as exc:

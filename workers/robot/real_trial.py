@@ -74,10 +74,11 @@ def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_0
         with realtime_section(realtime):
             result = run_walk(plant, scenario, params, seed=seed, trace=False, progress=progress,
                               should_stop=interrupt.is_set)
+            if result.fall_reason == "stopped":
+                plant.safe_stop()  # the crouch keeps the walk's priority: its 100 Hz matters as much
         if result.fall_reason == "stopped":
-            plant.safe_stop()
             raise PlantInterrupted(f"{plant.interrupt_reason} at t = {result.sim_seconds:.2f} s; "
-                                   f"robot in its safe state ({safe_state})")
+                                   f"{plant.safe_state_note()}")
     finally:
         plant.close()
     out = trial_fields(result)

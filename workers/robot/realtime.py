@@ -28,22 +28,27 @@ def enter_realtime(priority: int = DEFAULT_PRIORITY) -> tuple[bool, str]:
         return False, f"no real-time scheduling ({exc}); timing will follow the system's load"
 
 
-def leave_realtime() -> None:
+def leave_realtime(policy: int | None = None, priority: int = 0) -> None:
+    """Back to `policy` at `priority` (default: normal scheduling)."""
     if hasattr(os, "sched_setscheduler"):
         try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+            os.sched_setscheduler(0, os.SCHED_OTHER if policy is None else policy, os.sched_param(priority))
         except OSError:
             pass
 
 
 @contextlib.contextmanager
 def realtime(enabled: bool = True, priority: int = DEFAULT_PRIORITY):
-    """Run the block at real-time priority (if enabled and permitted), then return to normal."""
+    """Run the block at real-time priority (if enabled and permitted), then return to the thread's own
+    policy: in `simreal worker robot` that is SCHED_FIFO at BACKGROUND_PRIORITY, not normal scheduling."""
     ok = False
+    before: tuple[int | None, int] = (None, 0)
+    if enabled and hasattr(os, "sched_getscheduler"):
+        before = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
     if enabled:
         ok, _ = enter_realtime(priority)
     try:
         yield ok
     finally:
         if ok:
-            leave_realtime()
+            leave_realtime(*before)

@@ -16,7 +16,12 @@ Safety (enforced here, whatever the controller does):
   drives it there from wherever the robot lies. It never raises an Exception, and it runs once per
   trial: a second call (a fault raises after its stop, and the walk's handler stops again) does
   nothing, and a second Ctrl-C during the crouch ends it where it is (the servos hold their last goal)
-  instead of starting it again.
+  instead of starting it again. The crouch keeps one goal per period after a stall of the machine (a
+  burst of the goals it missed would be a jump). When the stop does not reach the robot (the link is
+  gone) the fault's or interrupt's reason says so (`safe_state_note`): its servos may still hold their
+  last goal with torque on;
+- a non-finite joint target or stiffness is never turned into a goal (int(NaN) & 0xFF is tick 0, half
+  a turn away): the plant stops safely and raises `PlantFault`.
 """
 from __future__ import annotations
 
@@ -27,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from simreal.workers.gait.fused import fused_angles
-from simreal.workers.gait.joints import JOINT_INDEX, N_JOINTS
+from simreal.workers.gait.joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS
 from simreal.workers.gait.plant import CONTROL_DT, JointCommand, SensorState
 from simreal.workers.robot import protocol1 as p1
 from simreal.workers.robot import registers as reg
@@ -121,6 +126,7 @@ class SerialPlant:
         self.stats = PlantStats(cycle_starts=[] if record_cycles else None)
         self.stopped = False
         self.safe_state_reached = False
+        self.safe_stop_error: str | None = None  # why the safe stop did not reach the robot
         self._stop_started = False  # safe_stop() runs once per trial
         self._torque_on = False  # switched on by this trial's reset(); until then nothing but torque off
         self._positions = self.start_pose.copy()
@@ -142,11 +148,14 @@ class SerialPlant:
         of a robot that is moving onto its feet is no reference (measured: 0.04–0.2 rad off)."""
         self.stopped = False
         self.safe_state_reached = False
+        self.safe_stop_error = None
         self._stop_started = False
         self._torque_on = False
         try:
             self.driver.set_dxl_power(True)
-        except (LinkTimeout, LinkError, p1.ServoError) as exc:
+        except p1.ServoError as exc:  # it answered: low battery, not a cable to check
+            raise PlantFault(f"CM730 (ID {reg.CM730_ID}) reports an error as it powers the servos: {exc}") from exc
+        except (LinkTimeout, LinkError) as exc:
             raise PlantFault(f"CM730 (ID {reg.CM730_ID}) does not answer: {exc}") from exc
         now = self.clock.now()
         self._next = now + 2 * CONTROL_DT  # let the board bring the servos up
@@ -203,9 +212,13 @@ class SerialPlant:
         positions = np.asarray(command.positions, float)
         if positions.shape != (N_JOINTS,):
             raise ValueError(f"command.positions must have shape ({N_JOINTS},)")
+        stiffness = np.broadcast_to(np.asarray(command.stiffness, float), (N_JOINTS,))
+        if not (np.isfinite(positions).all() and np.isfinite(stiffness).all()):
+            bad = [name for name, q, k in zip(JOINT_NAMES, positions, stiffness) if not np.isfinite(q + k)]
+            self._fault(f"joint command not finite for {', '.join(bad)}: not sent")
         self._targets = positions
         goals = self.calibration.to_ticks(positions)
-        gains = reg.stiffness_to_p_gain(command.stiffness)
+        gains = reg.stiffness_to_p_gain(stiffness)
         try:
             self.driver.write_cycle(goals, gains)
         except LinkError as exc:
@@ -233,10 +246,20 @@ class SerialPlant:
                     self.driver.write_cycle(self.calibration.to_ticks(q), gains)
                     self._targets = q  # the last goal the servos have
                     t += CONTROL_DT
+                    if self.clock.now() > t:  # a stall: go on a period from now, not with a burst of goals
+                        t = self.clock.now() + CONTROL_DT
                     self.clock.sleep_until(t)
             self.safe_state_reached = True
-        except Exception:  # noqa: BLE001 - a dead link: nothing more can be done from here
+        except Exception as exc:  # noqa: BLE001 - a dead link: nothing more can be done from here
             self.safe_state_reached = False
+            self.safe_stop_error = str(exc) or type(exc).__name__
+
+    def safe_state_note(self) -> str:
+        """What the safe stop achieved, for the reason of a fault or an interrupt."""
+        if self.safe_state_reached:
+            return f"robot in its safe state ({self.safe_state})"
+        return (f"the safe stop ({self.safe_state}) did not reach the robot ({self.safe_stop_error or 'cut short'}): "
+                "its servos may still hold their last goal with torque on")
 
     def close(self) -> None:
         self.driver.close()
@@ -246,6 +269,8 @@ class SerialPlant:
     def _cycle(self):
         if self.interrupt.is_set():
             self.safe_stop()
+            if not self.safe_state_reached:
+                raise PlantInterrupted(f"{self.interrupt_reason}; {self.safe_state_note()}")
             raise PlantInterrupted(self.interrupt_reason)
         now = self.clock.now()
         if now > self._next + CONTROL_DT:
@@ -299,4 +324,6 @@ class SerialPlant:
 
     def _fault(self, reason: str, error: type[PlantFault] = PlantFault) -> None:
         self.safe_stop()
+        if not self.safe_state_reached:
+            reason = f"{reason}; {self.safe_state_note()}"
         raise error(reason)
