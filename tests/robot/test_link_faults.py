@@ -227,3 +227,26 @@ def test_a_low_battery_at_power_up_is_not_called_a_silent_board():
     assert "input voltage" in str(info.value)
     assert "does not answer" not in str(info.value), str(info.value)
     assert not any(robot.bus.servo(sid).torque_enabled for sid in SERVO_IDS)
+
+
+def test_a_port_this_user_may_not_use_is_an_error_at_start_not_a_failed_trial_each(tmp_path):
+    """A robot PC's user outside the port's group (dialout): each trial failed at the port until the robot
+    stood down after five. A real pty slave with no permissions; as root the worker runs without the
+    capability to override them (root may otherwise open anything)."""
+    import shutil
+
+    command = [sys.executable, "-m", "simreal.cli", "worker", "robot", "--connect", "tcp/127.0.0.1:9", "--no-realtime"]
+    if os.geteuid() == 0:
+        if shutil.which("setpriv") is None:
+            pytest.skip("root without setpriv (util-linux): cannot run the worker without CAP_DAC_OVERRIDE")
+        command = ["setpriv", "--bounding-set", "-dac_override,-dac_read_search", "--inh-caps", "-all", *command]
+    master, slave = os.openpty()
+    try:
+        port = os.ttyname(slave)
+        os.chmod(port, 0)
+        proc = subprocess.run([*command, "--port", port], capture_output=True, text=True, timeout=30, cwd=tmp_path)
+    finally:
+        os.close(slave)
+        os.close(master)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    assert proc.stderr.startswith(f"error: serial port {port}: this user may not read and write it"), proc.stderr

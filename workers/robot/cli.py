@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 
@@ -32,6 +33,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log-level", default="WARNING")
 
 
+def port_problem(port: str) -> str | None:
+    """Why `port` cannot be the robot's serial port, or None. Checked when the worker starts, without opening
+    it (a missing port is waited for: the robot may be off): a forbidden one failed each trial in turn until
+    the robot stood down."""
+    if os.path.exists(port) and not os.access(port, os.R_OK | os.W_OK):
+        return (f"serial port {port}: this user may not read and write it (add the user to the port's group, "
+                "e.g. dialout, and log in again)")
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.worker_loop import WorkerRefused, serve
     from simreal.workers.robot.limits import describe, parse_limit
@@ -52,6 +63,10 @@ def run(args: argparse.Namespace) -> int:
         limits = dict(parse_limit(text) for text in args.limit)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
+        return 2
+    problem = port_problem(args.port)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     worker = RobotWorker(args.port, args.baud, confirm=not args.no_confirm, safe_state=args.safe_state,
                          cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True),
