@@ -36,7 +36,12 @@ class WalkSequence:
                 raise ValueError(f"{name} must be a number of seconds in [0, {MAX_PHASE_S:g}], got {value!r}")
         speed = self.forward_speed
         if not (isinstance(speed, (int, float)) and math.isfinite(speed) and abs(speed) <= MAX_SPEED):
-            raise ValueError(f"forward_speed must be a number of m/s in [−{MAX_SPEED:g}, {MAX_SPEED:g}], got {speed!r}")
+            raise ValueError(f"forward_speed must be a number of m/s in [−{MAX_SPEED:g}, {MAX_SPEED:g}], "
+                             f"got {speed!r}")
+        if self.duration <= 0:
+            # a walk of no cycle costs ≈ 0 + ν(x), far below any walk: recorded, it would pass for the optimum
+            raise ValueError(f"on_spot_s + forward_s must be > 0 s (a walk of at least one cycle), got "
+                             f"{self.on_spot_s!r} + {self.forward_s!r}")
 
     @property
     def duration(self) -> float:

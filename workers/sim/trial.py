@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import threading
 import time
 from typing import Callable
@@ -87,13 +88,28 @@ def aggregate(scenario: Scenario, params: dict[str, float], walks: list[dict], w
 
 def _exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
     """Pool initializer: a thread that ends this process once its parent is gone (a SIGKILLed worker's
-    pool would otherwise walk on as orphans until their walk ends)."""
+    pool would otherwise walk on as orphans until their walk ends). Ctrl-C in a terminal reaches the whole
+    process group: it is the parent's to handle (it cancels the trial and ends the pool), not a death of
+    this process that would cost the trial an attempt."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     def watch() -> None:
         while os.getppid() == parent_pid:
             time.sleep(poll_s)
         os._exit(1)
 
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
+def _exit_text(code: int) -> str:
+    """A process's exit code in words (negative: the signal that ended it)."""
+    if code >= 0:
+        return f"exit code {code}"
+    try:
+        name = signal.Signals(-code).name
+    except ValueError:
+        name = f"signal {-code}"
+    return f"{name}, e.g. the OOM killer" if -code == signal.SIGKILL else name
 
 
 class SimTrialRunner:
@@ -148,9 +164,12 @@ class SimTrialRunner:
     def _run_in_pool(self, sc: Scenario, params: dict[str, float], seeds: list[int], sim_config, trace: bool,
                      walks: list, progress: Callable[[int, int], None] | None,
                      cancelled: threading.Event | None) -> None:
-        """Fill `walks` from the pool. A trial that ends early (cancel, timeout, a repeat that raised)
+        """Fill `walks` from the pool. A trial that ends early (cancel, timeout, a repeat that raised, a dead process)
         terminates the repeats still running: nobody wants them, and the next trial would queue behind."""
         pool = self._get_pool()
+        # the processes that take this trial's repeats: the pool replaces one that dies (the OOM killer) but
+        # drops the repeat it was walking, whose result would then never come
+        processes = list(pool._pool)
         pending = {k: pool.apply_async(_run_repeat, (sc, params, s, sim_config, False, trace))
                    for k, s in enumerate(seeds)}
         done, last = 0, time.monotonic()
@@ -158,6 +177,10 @@ class SimTrialRunner:
             while pending:
                 if cancelled is not None and cancelled.is_set():
                     raise RuntimeError("cancelled")
+                dead = [proc for proc in processes if proc.exitcode is not None]
+                if dead:
+                    raise RuntimeError(f"a simulation process died mid-trial ({_exit_text(dead[0].exitcode)}), "
+                                       "its repeat is lost; the pool was restarted")
                 if time.monotonic() - last > self.repeat_timeout:
                     raise RuntimeError(f"no repeat finished within {self.repeat_timeout:.0f} s "
                                        "(a simulation process hung or died); the pool was restarted")

@@ -1,0 +1,47 @@
+"""A pool process that dies mid-trial (the OOM killer, an operator's kill): the trial fails with that
+reason as soon as the death is seen, not after `repeat_timeout` (600 s) of a worker that holds its lease
+by heartbeats and walks nothing, and the runner serves the next trial with a fresh pool."""
+from __future__ import annotations
+
+import os
+import signal
+import threading
+
+import pytest
+
+from simreal.workers.sim.trial import SimTrialRunner
+from simreal.workers.sim.worker import scenario_for_task
+
+pytestmark = pytest.mark.slow
+
+EXPERT = {"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05}
+
+
+def test_a_pool_process_killed_midwalk_fails_the_trial_with_the_reason_and_the_next_trial_runs():
+    # 60 s walks, ≈ 3–8 s of compute each: a kill 1 s after the start lands mid-walk
+    long = scenario_for_task({"scenario": "ankle2d", "sequence": {"on_spot_s": 60.0, "forward_s": 0.0}})
+    short = scenario_for_task({"scenario": "ankle2d", "sequence": {"on_spot_s": 0.1, "forward_s": 0.0}})
+    # a timeout that ends the old wait well within the test, and a message that tells the two apart
+    with SimTrialRunner(2, repeat_timeout=60.0) as runner:
+        try:
+            runner.run(short, EXPERT, repeats=2, seed=0)  # both processes started and idle: no kill mid-import
+            pids = [p.pid for p in runner._get_pool()._pool]
+            killer = threading.Timer(1.0, os.kill, (pids[0], signal.SIGKILL))  # a process this test started
+            killer.start()
+            with pytest.raises(RuntimeError, match=r"simulation process died mid-trial \(SIGKILL"):
+                runner.run(long, EXPERT, repeats=2, seed=0)
+            killer.join()
+            out = runner.run("ankle2d", EXPERT, repeats=2, seed=1)  # a fresh pool serves the next trial
+            assert out["repeats"] == 2 and not out["fell"]
+            assert not any(_alive(p) for p in pids)  # the old pool's other process went with it
+        finally:
+            runner._terminate()  # the pool this test started, whatever happened above
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie is gone for our purpose
+        return f.read().split(")")[-1].split()[0] != "Z"
