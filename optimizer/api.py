@@ -187,9 +187,18 @@ class MultiFidelityEntropySearch:
         return self.bounds[:, 0] + np.asarray(u) * (self.bounds[:, 1] - self.bounds[:, 0])
 
     def _check_fidelity(self, fidelity: Any) -> str:
+        """A fidelity that may be asked: one with a cost."""
         if fidelity not in self.costs:
             raise ValueError(f"unknown fidelity {fidelity!r}: expected one of {sorted(self.costs)}")
         return fidelity
+
+    @staticmethod
+    def _check_observed(fidelity: Any) -> str:
+        """A fidelity that may be told or be pending: either δ of the model, also one that is not asked (a sim
+        trial submitted by hand to a study without simulations informs J_real = J_sim + ε through k_sim)."""
+        if isinstance(fidelity, str) and fidelity in FIDELITIES:
+            return fidelity
+        raise ValueError(f"unknown fidelity {fidelity!r}: expected one of {sorted(FIDELITIES)}")
 
     # ---- pending ------------------------------------------------------------------------------
     @property
@@ -198,7 +207,7 @@ class MultiFidelityEntropySearch:
         return [(self._from_unit(u), f) for u, f in self._pending]
 
     def add_pending(self, x: Any, fidelity: str) -> None:
-        self._pending.append((self._to_unit(x), self._check_fidelity(fidelity)))
+        self._pending.append((self._to_unit(x), self._check_observed(fidelity)))
 
     def _find_pending(self, u: np.ndarray, fidelity: str) -> int | None:
         for i, (p, f) in enumerate(self._pending):
@@ -208,7 +217,7 @@ class MultiFidelityEntropySearch:
 
     def forget_pending(self, x: Any, fidelity: str) -> None:
         """Drop a pending point that will not return a value (a failed trial)."""
-        i = self._find_pending(self._to_unit(x), self._check_fidelity(fidelity))
+        i = self._find_pending(self._to_unit(x), self._check_observed(fidelity))
         if i is None:
             raise KeyError(f"no pending {fidelity} point at {np.asarray(x).tolist()}")
         del self._pending[i]
@@ -216,7 +225,7 @@ class MultiFidelityEntropySearch:
     # ---- tell ---------------------------------------------------------------------------------
     def tell(self, x: Any, fidelity: str, y: Any, fell: bool = False) -> None:
         """Condition on y at (x, fidelity); y must be finite (a fall is told as its bounded cost)."""
-        fidelity = self._check_fidelity(fidelity)
+        fidelity = self._check_observed(fidelity)
         u = self._to_unit(x)
         if isinstance(y, bool) or not isinstance(y, (int, float, np.integer, np.floating)):
             raise ValueError(f"y must be a real number, got {y!r}")

@@ -38,7 +38,11 @@ At every event (a result, a worker joining or leaving, a tick) the daemon
    real point were safe. So it does after MAX_FAILURES_IN_A_ROW real trials failed for other reasons (the
    robot cannot stand up, its link is gone): without an operator (`--no-confirm`) it would otherwise try
    for ever; a real trial done (e.g. one the operator retried) brings it back. A restart reads these from
-   the ledger.
+   the ledger. The sims likewise stand down after MAX_FAILURES_IN_A_ROW sim trials failed with none done in
+   between (a simulation that fails at some gains, or whose workers cannot run the study's task, fails
+   again: the same state asks the same point, and a failed trial frees its budget, so the daemon would
+   submit it for ever); the study goes on with the robot alone, or ends naming why; a sim trial done (one
+   the operator retried) brings them back.
 4. fills every free sim slot (one per live sim worker, plus `schedule.sim_slots_extra`) with
    ask(fidelity="sim"), each conditioned on all pending trials, so parallel simulations spread out.
 
@@ -73,7 +77,7 @@ log = logging.getLogger("simreal.optimizer.daemon")
 
 PENDING_STATES = ("queued", "running", "interrupted")
 MAX_REFUSALS_IN_A_ROW = 10  # real candidates refused by the safety check before the robot stands down
-MAX_FAILURES_IN_A_ROW = 5  # real trials failed (not refused) with none done in between: the robot stands down
+MAX_FAILURES_IN_A_ROW = 5  # real (not refused) or sim trials failed with none done in between: they stand down
 
 
 def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
@@ -179,6 +183,7 @@ class OptimizerDaemon:
     _refused_streak: tuple[int, int] = field(init=False, default=(0, 0))  # (told count, refusals since)
     _robot_refusals: int = field(init=False, default=0)  # real trials the robot refused since one was done
     _robot_failures: list[str] = field(init=False, default_factory=list)  # ids of real trials failed since
+    _sim_failures: list[str] = field(init=False, default_factory=list)  # ids of sim trials failed since one was done
     _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
 
     def __post_init__(self) -> None:
@@ -225,10 +230,11 @@ class OptimizerDaemon:
         for record in records:  # failed or abandoned: no value will come; its budget is not spent
             if record.state not in PENDING_STATES and record.state != "done":
                 self._handled[record.trial_id] = record.finish_seq
-        real = sorted((r for r in records if r.fidelity == "real" and r.state in ("done", "failed")),
-                      key=lambda r: r.finish_seq)
-        for record in real:  # the robot's refusals and failures, as handle_finished counts them
-            if record.state == "done":
+        ended = sorted((r for r in records if r.state in ("done", "failed")), key=lambda r: r.finish_seq)
+        for record in ended:  # the robot's refusals and failures and the sims' failures, as handle_finished counts
+            if record.fidelity == "sim":
+                self._sim_failures = [] if record.state == "done" else self._sim_failures + [record.trial_id]
+            elif record.state == "done":
                 self._robot_refusals, self._robot_failures = 0, []
             else:
                 self._robot_failed(record)
@@ -288,6 +294,8 @@ class OptimizerDaemon:
         self.opt.tell(x, record.fidelity, float(record.cost), fell=bool(record.fell))  # drops its pending point
         if record.fidelity == "real":
             self._robot_refusals, self._robot_failures = 0, []
+        else:
+            self._sim_failures = []
         self._falls[record.fidelity] += int(bool(record.fell))
         self._told_times.append(time.monotonic())
         self._recommendation = None
@@ -321,6 +329,12 @@ class OptimizerDaemon:
             log.warning("trial %s %s: %s", record.trial_id, record.state, "; ".join(record.reasons) or "-")
             if record.fidelity == "real" and record.state == "failed":
                 self._robot_failed(record)
+            elif record.state == "failed" and record.trial_id not in self._sim_failures:
+                self._sim_failures.append(record.trial_id)
+                if len(self._sim_failures) == MAX_FAILURES_IN_A_ROW:
+                    log.warning("%s: no more simulations until one is done (see why with `simreal trials show "
+                                "%s`, then `simreal trials retry %s`)", self._sims_stood_down(), record.trial_id,
+                                record.trial_id)
 
     def _robot_failed(self, record: Any) -> None:
         """A real trial failed. Refused by the robot worker before it moved: the safe set keeps the point
@@ -345,6 +359,15 @@ class OptimizerDaemon:
         # Never more evaluations in flight than the iteration limit leaves.
         return len(self.opt.told) + len(self._pending) < self.study.termination.max_iterations
 
+    def _sims_stood_down(self) -> str | None:
+        """Why no simulation is asked although the sim budget may be left: MAX_FAILURES_IN_A_ROW sim trials
+        failed since the last one done (None: they may run)."""
+        n = len(self._sim_failures)
+        return f"the last {n} sim trials failed" if n >= MAX_FAILURES_IN_A_ROW else None
+
+    def _sims_may_run(self) -> bool:
+        return self._budget_left("sim") and self._sims_stood_down() is None
+
     def stop_reason(self) -> str | None:
         told = len(self.opt.told)
         if told >= self.study.termination.max_iterations:
@@ -352,11 +375,13 @@ class OptimizerDaemon:
         real = self.opt.told_real() if self.study.fidelities["real"].enabled else None
         if self.stopping.should_stop(told, real):
             return "entropy"
-        if not any(self._budget_left(f) for f in ("sim", "real")) and not self._pending:
-            return "budget"
-        if self._no_safe_real_at == told and not self._pending and not self._budget_left("sim"):
+        sims_down = self._sims_stood_down() if self._budget_left("sim") else None
+        if not self._sims_may_run() and not self._budget_left("real") and not self._pending:
+            return sims_down or "budget"
+        if self._no_safe_real_at == told and not self._pending and not self._sims_may_run():
             # Nothing will change the models any more: no trial runs, no simulation may be asked.
-            return self._stood_down or "no safe real candidate and no simulation left"
+            return self._stood_down or (f"no safe real candidate and {sims_down}" if sims_down else
+                                        "no safe real candidate and no simulation left")
         return None
 
     def _free(self) -> bool:
@@ -391,12 +416,12 @@ class OptimizerDaemon:
         sim_slots = sum(w["fidelity"] == "sim" for w in alive) + self.study.sim_slots_extra
         robot_alive = any(w["fidelity"] == "real" for w in alive)
         pending = [p.fidelity for p in self._pending.values()]
-        free_sim = sim_slots - pending.count("sim") if self._budget_left("sim") else 0
+        free_sim = sim_slots - pending.count("sim") if self._sims_may_run() else 0
         self._robot_waiting = None
         if robot_alive and "real" not in pending and self._budget_left("real"):
             self._offer_robot(free_sim > 0)
             pending = [p.fidelity for p in self._pending.values()]
-            free_sim = sim_slots - pending.count("sim") if self._budget_left("sim") else 0
+            free_sim = sim_slots - pending.count("sim") if self._sims_may_run() else 0
         elif "real" in pending:
             stuck = [p.trial_id for p in self._pending.values()
                      if p.fidelity == "real" and p.trial_id in self._interrupted]
@@ -406,7 +431,7 @@ class OptimizerDaemon:
         elif not robot_alive and self.study.fidelities["real"].enabled:
             self._robot_waiting = "no robot worker"
         for _ in range(max(0, free_sim)):
-            if not self._budget_left("sim"):
+            if not self._sims_may_run():
                 break
             self._submit(self.opt.ask(fidelity="sim"), "sim", free=self._free())
 
@@ -416,7 +441,7 @@ class OptimizerDaemon:
             return
         alive = [w for w in workers if w.get("alive")]
         robot = any(w["fidelity"] == "real" for w in alive) and self._budget_left("real")
-        sim = any(w["fidelity"] == "sim" for w in alive) and self._budget_left("sim")
+        sim = any(w["fidelity"] == "sim" for w in alive) and self._sims_may_run()
         if robot and self._check_gave_up():
             robot = False
         if robot:
@@ -440,7 +465,7 @@ class OptimizerDaemon:
     def _offer_robot(self, sim_slot_free: bool) -> None:
         if self._check_gave_up():
             return
-        sim_ok = self._budget_left("sim")
+        sim_ok = self._sims_may_run()
         try:
             s = self.opt.ask(available=None if sim_ok else ("real",),
                              max_fall_probability=self.study.max_fall_probability)
