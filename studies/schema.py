@@ -235,6 +235,10 @@ def _check_sequence(changes: Any, scenario) -> None:
             scenario.with_sequence(**{key: number})
         except (TypeError, ValueError) as exc:
             raise StudyError(_named(where, key, exc)) from None
+    try:  # and together: phases of 0 s each are a walk of no cycle, whose cost ≈ ν(x) would pass for the optimum
+        scenario.with_sequence(**{key: float(value) for key, value in changes.items()})
+    except (TypeError, ValueError) as exc:
+        raise StudyError(f"task.sequence: {exc}") from None
 
 
 def _parse_bounds(data: dict) -> dict[str, tuple[float, float]]:

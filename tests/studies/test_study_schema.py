@@ -251,6 +251,7 @@ def test_bounds_wider_than_the_scenarios_box_stay_allowed():
         ("{ forward_s = true }", "task.sequence.forward_s"),
         ("{ foward_s = 2.0 }", "task.sequence.foward_s"),  # misspelt
         ("3", "task.sequence"),
+        ("{ on_spot_s = 0, forward_s = 0 }", "task.sequence: on_spot_s"),  # + forward_s = 0: no walk
     ],
 )
 def test_a_walk_sequence_that_would_not_end_or_is_misspelt_is_refused(sequence, key):
