@@ -23,7 +23,7 @@ from .fall_model import FallModel
 from .gp import MultiFidelityGP
 from .hyperfit import fit_hyperparameters
 from .kernels import MultiFidelityKernel
-from .safety import SafeRealRegion
+from .safety import REFUSED_RADIUS, SafeRealRegion, outside_balls
 from .termination import EntropyTermination
 
 FIDELITIES: dict[str, float] = {"sim": 0.0, "real": 1.0}
@@ -161,6 +161,7 @@ class MultiFidelityEntropySearch:
         self.recommend_fall_cost = None if recommend_fall_cost is None else float(recommend_fall_cost)
         self.told: list[_Told] = []
         self.refused: list[np.ndarray] = []  # real candidates the pre-trial check refused (original units)
+        self._refused_fell: list[bool] = []  # per refusal: also told to the fall model as a simulated fall
         self.refused_fall_evidence = bool(refused_fall_evidence)  # tell_refused: also a sim fall label
         self._pending: list[tuple[np.ndarray, str]] = []  # (unit-cube x, fidelity)
         self.history: list[dict[str, Any]] = []
@@ -245,19 +246,33 @@ class MultiFidelityEntropySearch:
             self.gp.set_kernel(fit_hyperparameters(self.gp, self.prior_kernel,
                                                    fit_error_std=self.hyperparameters == "fit"))
 
-    def tell_refused(self, x: Any) -> None:
+    def tell_refused(self, x: Any, fall_evidence: bool | None = None) -> None:
         """x was a real candidate and the pre-trial safety check refused it: it fell in the pessimistic
         simulation (workers/sim/safety_check.py), so the robot did not walk. The safe set keeps the ball of
-        radius r/2 (REFUSED_RADIUS without a step r) around x out; the cost GP learns nothing (there was no
-        walk). With `refused_fall_evidence` the fall model also takes it as what it is, a simulation that fell at x
-        (δ = 0: it raises the robot's P(fall) through k_sim, less than a fall of the robot itself would).
-        A pending real point at x is dropped."""
+        radius r/2 around x out (REFUSED_RADIUS without a step r; without a safe set the real asks still
+        keep it out); the cost GP learns nothing (there was no walk). With `fall_evidence` (default
+        `refused_fall_evidence`) the fall model also takes it as what it is, a simulation that fell at x
+        (δ = 0: it raises the robot's P(fall) through k_sim, less than a fall of the robot itself would);
+        without it (a real trial the operator gave up) the ball alone. A pending real point at x is dropped."""
         u = self._to_unit(x)
         i = self._find_pending(u, "real")
         if i is not None:
             del self._pending[i]
+        evidence = self.refused_fall_evidence if fall_evidence is None else bool(fall_evidence)
         self.refused.append(self._from_unit(u))
-        self._fall_dirty = self._fall_dirty or self.refused_fall_evidence
+        self._refused_fell.append(evidence)
+        self._fall_dirty = self._fall_dirty or evidence
+
+    def forget_refusal(self, x: Any) -> None:
+        """x may be walked after all (the operator retried the trial that had kept it out): its refusal goes,
+        ball and fall label."""
+        u = self._to_unit(x)
+        for i, r in enumerate(self.refused):
+            if np.allclose(self._to_unit(r), u, atol=1e-9):
+                del self.refused[i]
+                self._fall_dirty = self._fall_dirty or self._refused_fell.pop(i)
+                return
+        raise KeyError(f"no refusal at {np.asarray(x).tolist()}")
 
     # ---- models -------------------------------------------------------------------------------
     def fall_probability(self, x: Any) -> np.ndarray:
@@ -272,10 +287,11 @@ class MultiFidelityEntropySearch:
             x = self.gp.x.reshape(-1, self.dim)
             d = np.array([FIDELITIES[t.fidelity] for t in told], float)
             fell = np.array([t.fell for t in told], bool)
-            if self.refused and self.refused_fall_evidence:  # a fall of the check's (pessimistic) simulation
-                x = np.vstack([x, self._refused_unit()])
-                d = np.concatenate([d, np.full(len(self.refused), FIDELITIES["sim"], float)])
-                fell = np.concatenate([fell, np.ones(len(self.refused), bool)])
+            labelled = np.array(self._refused_fell, bool)
+            if labelled.any():  # a fall of the check's (pessimistic) simulation
+                x = np.vstack([x, self._refused_unit()[labelled]])
+                d = np.concatenate([d, np.full(int(labelled.sum()), FIDELITIES["sim"], float)])
+                fell = np.concatenate([fell, np.ones(int(labelled.sum()), bool)])
             self._fall.fit(x, d, fell)
             self._fall_dirty = False
         return self._fall.probability(u, 1.0)
@@ -297,6 +313,9 @@ class MultiFidelityEntropySearch:
             told_post, safety = self.gp.posterior(), self.safety  # told data only: pending has no value
             stood, refused = self._growth_points(), self._refused_unit()
             checks.append(lambda u: safety.contains(told_post, u, stood, refused))
+        elif self.refused:  # no safe set, but the robot is still not sent what was refused or given up
+            refused = self._refused_unit()
+            checks.append(lambda u: outside_balls(u, refused, REFUSED_RADIUS))
         if not checks:
             return None
         return lambda u: np.logical_and.reduce([c(u) for c in checks])

@@ -8,7 +8,8 @@ on — finished trials are told again, unfinished ones become pending, nothing i
 
 At every event (a result, a worker joining or leaving, a tick) the daemon
 
-1. tells finished trials (done → tell(x, fidelity, J, fell); failed or abandoned → forget the pending point)
+1. tells finished trials (done → tell(x, fidelity, J, fell); failed or abandoned → forget the pending point;
+   a real one the operator abandoned → its gains kept out of the real asks, as a refusal, until retried)
    and takes back as pending the queued or running trials it does not hold: those an operator brought back
    with `simreal trials retry` (a failed, abandoned or interrupted trial may come back and be done after
    all) and those submitted by hand. Only its own decisions (a trial whose `meta` carries them) count
@@ -78,6 +79,7 @@ log = logging.getLogger("simreal.optimizer.daemon")
 PENDING_STATES = ("queued", "running", "interrupted")
 MAX_REFUSALS_IN_A_ROW = 10  # real candidates refused by the safety check before the robot stands down
 MAX_FAILURES_IN_A_ROW = 5  # real (not refused) or sim trials failed with none done in between: they stand down
+STUDY_STOPPED = "study stopped ("  # the reason of the daemon's own abandons (queued trials when a study ends)
 
 
 def make_optimizer(study: Study, seed: int) -> MultiFidelityEntropySearch:
@@ -185,6 +187,7 @@ class OptimizerDaemon:
     _robot_failures: list[str] = field(init=False, default_factory=list)  # ids of real trials failed since
     _sim_failures: list[str] = field(init=False, default_factory=list)  # ids of sim trials failed since one was done
     _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
+    _given_up: set[str] = field(init=False, default_factory=set)  # real trials the operator abandoned
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -230,12 +233,15 @@ class OptimizerDaemon:
         for record in records:  # failed or abandoned: no value will come; its budget is not spent
             if record.state not in PENDING_STATES and record.state != "done":
                 self._handled[record.trial_id] = record.finish_seq
-        ended = sorted((r for r in records if r.state in ("done", "failed")), key=lambda r: r.finish_seq)
-        for record in ended:  # the robot's refusals and failures and the sims' failures, as handle_finished counts
+        ended = sorted((r for r in records if r.state in ("done", "failed", "abandoned")), key=lambda r: r.finish_seq)
+        for record in ended:  # the robot's refusals, failures and given-up gains, the sims' failures, as live
             if record.fidelity == "sim":
-                self._sim_failures = [] if record.state == "done" else self._sim_failures + [record.trial_id]
+                if record.state != "abandoned":
+                    self._sim_failures = [] if record.state == "done" else self._sim_failures + [record.trial_id]
             elif record.state == "done":
                 self._robot_refusals, self._robot_failures = 0, []
+            elif record.state == "abandoned":
+                self._given_up_by_operator(record, self._x(record.params))
             else:
                 self._robot_failed(record)
         if records:
@@ -264,6 +270,7 @@ class OptimizerDaemon:
         if record.trial_id in self._pending or record.trial_id in self._told_ids:
             return
         x = self._x(record.params)
+        self._take_back(record, x)
         self.opt.add_pending(x, record.fidelity)
         self._pending[record.trial_id] = _Pending(record.trial_id, x, record.fidelity, _ours(record))
         if _ours(record):
@@ -283,6 +290,7 @@ class OptimizerDaemon:
     def _tell(self, record: Any, x: np.ndarray) -> None:
         if record.trial_id in self._told_ids:
             return
+        self._take_back(record, x)
         if record.trial_id not in self._pending:
             # `tell` drops a pending point at x: let it be this trial's, not another's at the same place
             self.opt.add_pending(x, record.fidelity)
@@ -329,12 +337,31 @@ class OptimizerDaemon:
             log.warning("trial %s %s: %s", record.trial_id, record.state, "; ".join(record.reasons) or "-")
             if record.fidelity == "real" and record.state == "failed":
                 self._robot_failed(record)
+            elif record.fidelity == "real" and record.state == "abandoned":
+                self._given_up_by_operator(record, x)
             elif record.state == "failed" and record.trial_id not in self._sim_failures:
                 self._sim_failures.append(record.trial_id)
                 if len(self._sim_failures) == MAX_FAILURES_IN_A_ROW:
                     log.warning("%s: no more simulations until one is done (see why with `simreal trials show "
                                 "%s`, then `simreal trials retry %s`)", self._sims_stood_down(), record.trial_id,
                                 record.trial_id)
+
+    def _given_up_by_operator(self, record: Any, x: np.ndarray) -> None:
+        """A real trial the operator abandoned (interrupted, or before it ran): the safe set keeps its gains
+        out, as a refusal without a fall label, so that the next decision does not send the robot the very
+        gains the operator gave up under a new trial id. Retried, it walks them (`_take_back`)."""
+        if (record.reasons or [""])[-1].startswith(STUDY_STOPPED) or record.trial_id in self._given_up:
+            return  # the daemon's own abandon of a trial that never ran: nothing against those gains
+        self.opt.tell_refused(x, fall_evidence=False)
+        self._given_up.add(record.trial_id)
+        log.warning("trial %s abandoned: the robot will not be sent these gains again (`simreal trials retry %s` "
+                    "walks them)", record.trial_id, record.trial_id)
+
+    def _take_back(self, record: Any, x: np.ndarray) -> None:
+        """An abandoned real trial the operator retried: its gains are no longer kept out."""
+        if record.trial_id in self._given_up:
+            self._given_up.discard(record.trial_id)
+            self.opt.forget_refusal(x)
 
     def _robot_failed(self, record: Any) -> None:
         """A real trial failed. Refused by the robot worker before it moved: the safe set keeps the point
@@ -608,7 +635,7 @@ class OptimizerDaemon:
         for trial_id in [] if operator else [p.trial_id for p in self._pending.values() if p.ours]:
             record = self.client.get(trial_id)
             if record.state == "queued":
-                self.client.abandon(trial_id, reason=f"study stopped ({reason})")
+                self.client.abandon(trial_id, reason=f"{STUDY_STOPPED}{reason})")
         deadline = time.monotonic() + self.drain_timeout_s
         while self._pending and time.monotonic() < deadline and not operator:
             running = [p for p in self._pending.values() if self.client.get(p.trial_id).state == "running"]

@@ -133,7 +133,11 @@ class SafeRealRegion:
             near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
             ok &= near
         if refused is not None and np.size(refused):
-            rf = np.atleast_2d(refused)
-            radius = self.step / 2 if self.step is not None else REFUSED_RADIUS
-            ok &= ((u[:, None, :] - rf[None, :, :]) ** 2).sum(-1).min(1) > radius ** 2
+            ok &= outside_balls(u, refused, self.step / 2 if self.step is not None else REFUSED_RADIUS)
         return ok
+
+
+def outside_balls(u: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:
+    """Boolean mask: which points u (C, d) lie farther than `radius` from every centre (m, d), unit cube."""
+    u, c = np.atleast_2d(u), np.atleast_2d(centres)
+    return ((u[:, None, :] - c[None, :, :]) ** 2).sum(-1).min(1) > radius ** 2

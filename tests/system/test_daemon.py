@@ -16,6 +16,7 @@
   no count; a daemon restarted on that ledger has the same state as the one that ran through.
 - Restarted with a trial running where a done one walked (the same point twice): the running one stays
   pending in the optimizer.
+- A real trial the operator abandons: its gains are not asked again until it is retried; a restart agrees.
 """
 from __future__ import annotations
 
@@ -429,3 +430,51 @@ def test_a_robot_that_refuses_or_fails_its_trials_stands_down_and_a_restart_agre
             (daemon._robot_refusals, len(daemon._robot_failures))
         assert len(restarted.opt.refused) == len(daemon.opt.refused)
         assert restarted.stop_reason() is None and restarted._check_gave_up()  # it does not ask the robot again
+
+
+def test_gains_the_operator_abandoned_are_not_sent_again_until_retried_and_a_restart_agrees(broker, tmp_path):
+    # Before: the state was unchanged by an abandon, so the next decision sent the robot the very gains the
+    # operator had just given up, under a new trial id.
+    from simreal.optimizer.safety import REFUSED_RADIUS
+
+    study = load_study(_robot_only(tmp_path, "abandon"))
+    broker["procs"].append(start_function_worker(broker["port"], "--fidelity", "real", "--delay", "30",
+                                                 "--name", "robot", log_path=str(tmp_path / "r.log")))
+    with Client(broker["endpoint"], timeout=20.0) as client:
+        wait_workers(client, 1)
+        workers = client.status()["workers"]
+        daemon = OptimizerDaemon(study, client, seed=0)
+        daemon.rebuild()
+        daemon.schedule(workers)
+        [first] = [t.trial_id for t in client.trials(study=study.name)]
+        x_first = client.get(first).params["x1"]
+        _until(lambda: client.get(first).state == "running")
+        client.abandon(first, reason="the robot fell off its stand")  # the operator: `simreal trials abandon`
+        cursor = _feed(daemon, client, 0)
+        assert not daemon._pending and len(daemon.opt.refused) == 1
+        _until(lambda: client.status()["workers"][0]["current"] is None)  # the worker gave up the walk
+        daemon.schedule(workers)
+        [second] = [t.trial_id for t in client.trials(study=study.name) if t.trial_id != first]
+        x_second = client.get(second).params["x1"]
+        assert abs(x_second - x_first) > REFUSED_RADIUS, (x_first, x_second)
+
+        restarted = OptimizerDaemon(study, client, seed=0)
+        restarted.rebuild()
+        assert [r.tolist() for r in restarted.opt.refused] == [r.tolist() for r in daemon.opt.refused]
+
+        client.abandon(second)
+        client.retry(first)  # the operator wants those gains walked after all
+        cursor = _feed(daemon, client, cursor)
+        assert first in daemon._pending and len(daemon.opt.refused) == 1  # first's ball went, second's came
+        assert abs(float(daemon.opt.refused[0][0]) - x_second) < 1e-9
+        restarted = OptimizerDaemon(study, client, seed=0)
+        restarted.rebuild()
+        assert [r.tolist() for r in restarted.opt.refused] == [r.tolist() for r in daemon.opt.refused]
+        assert first in restarted._pending
+
+
+def _until(predicate, timeout: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, "condition not reached"
+        time.sleep(0.05)
