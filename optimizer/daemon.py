@@ -188,6 +188,7 @@ class OptimizerDaemon:
     _sim_failures: list[str] = field(init=False, default_factory=list)  # ids of sim trials failed since one was done
     _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
     _given_up: set[str] = field(init=False, default_factory=set)  # real trials the operator abandoned
+    _robot_declined: tuple | None = field(init=False, default=None)  # the state in which a sim won, no slot free
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -493,6 +494,13 @@ class OptimizerDaemon:
         if self._check_gave_up():
             return
         sim_ok = self._sims_may_run()
+        # An ask is a function of the told, pending and refused points (its random starts are seeded by
+        # their counts): in the same state it gives the same answer. Asked again at every tick while the robot
+        # waited for a sim slot, it took 20–60 % of a core beside the robot's 100 Hz loop.
+        state = (len(self.opt.told), frozenset(self._pending), len(self.opt.refused), sim_ok)
+        if not sim_slot_free and self._robot_declined == state:
+            self._robot_waiting = "ΔH_real/w_real below the best sim's"
+            return
         try:
             s = self.opt.ask(available=None if sim_ok else ("real",),
                              max_fall_probability=self.study.max_fall_probability)
@@ -508,6 +516,7 @@ class OptimizerDaemon:
         else:
             self._withdraw(s)
             self._robot_waiting = "ΔH_real/w_real below the best sim's"
+            self._robot_declined = state
 
     def _check_gave_up(self) -> bool:
         """MAX_REFUSALS_IN_A_ROW real candidates refused since the last told trial: the robot waits as if no

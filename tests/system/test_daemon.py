@@ -478,3 +478,33 @@ def _until(predicate, timeout: float = 30.0) -> None:
     while not predicate():
         assert time.monotonic() < deadline, "condition not reached"
         time.sleep(0.05)
+
+
+def test_while_the_robot_waits_for_a_sim_slot_the_same_state_is_not_asked_again_at_every_tick(system, tmp_path):
+    # Before: each tick (0.5 s) asked MF-ES again and withdrew the answer, 20–60 % of a core beside the
+    # robot's loop, for the same answer: the ask is a function of the told, pending and refused points.
+    study = load_study(_forrester_variant(tmp_path, "waits", ("[fidelities.real]\ncost = 5.0",
+                                                              "[fidelities.real]\ncost = 500.0")))
+    system.start(sims=1, sim_delay=60.0, real_delay=1.0)
+    with Client(system.endpoint, timeout=20.0) as client:
+        workers = client.status()["workers"]
+        daemon = OptimizerDaemon(study, client, seed=0)
+        daemon.rebuild()
+        daemon.schedule(workers)  # a sim for the robot's moment, then the other sim slot
+        assert sorted(p.fidelity for p in daemon._pending.values()) == ["sim", "sim"]
+        asked = daemon.opt._decisions
+        daemon.schedule(workers)  # no sim slot free: the robot's ask prefers a sim, withdrawn
+        assert daemon.opt._decisions == asked + 1 and len(daemon._pending) == 2
+        assert daemon._robot_waiting == "ΔH_real/w_real below the best sim's"
+        for _ in range(3):
+            daemon.schedule(workers)
+        assert daemon.opt._decisions == asked + 1, "the same state was asked again"
+        assert daemon._robot_waiting == "ΔH_real/w_real below the best sim's" and len(daemon._pending) == 2
+        s = daemon.opt.ask(max_fall_probability=study.max_fall_probability)  # what a fresh ask says there
+        assert s.fidelity == "sim"
+        daemon.opt.withdraw(s)
+        trial_id = next(iter(daemon._pending))
+        client.abandon(trial_id)  # the state changes: asked again
+        _feed(daemon, client, 0)
+        daemon.schedule(workers)
+        assert daemon.opt._decisions > asked + 2
