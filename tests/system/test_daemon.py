@@ -27,7 +27,6 @@ import signal
 import subprocess
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
 
@@ -263,22 +262,6 @@ def _scripted_robot(connect: str, delay: float) -> None:
         return walk(ctx)
 
     serve("real", evaluate, connect=connect, worker_name="robot", stop=stop_event)
-
-
-@pytest.fixture
-def broker(tmp_path):
-    """A broker of its own; `procs` and `spawned` are stopped by pid at the end."""
-    port = free_port()
-    env: dict[str, Any] = {"port": port, "endpoint": endpoint(port), "procs": [], "spawned": []}
-    env["procs"].append(start_broker(port, str(tmp_path / "ledger.sqlite"), log_path=str(tmp_path / "b.log")))
-    yield env
-    for proc in env["spawned"]:
-        proc.terminate()
-        proc.join(10)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-    stop(env["procs"])
 
 
 def _feed(daemon: OptimizerDaemon, client: Client, cursor: int) -> int:

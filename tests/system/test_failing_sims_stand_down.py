@@ -15,15 +15,16 @@ import multiprocessing
 import signal
 import time
 from pathlib import Path
-from typing import Any
 
 import pytest
 
 from simreal.broker.client import Client
-from simreal.broker.processes import endpoint, free_port, start_broker, start_function_worker, stop, wait_workers
+from simreal.broker.processes import start_function_worker, wait_workers
 from simreal.broker.worker_loop import TrialContext, TrialFailed
 from simreal.optimizer.daemon import MAX_FAILURES_IN_A_ROW, OptimizerDaemon
 from simreal.studies import load_study
+
+pytestmark = pytest.mark.slow
 
 
 def _failing_sim_worker(connect: str) -> None:
@@ -40,21 +41,6 @@ def _failing_sim_worker(connect: str) -> None:
         raise TrialFailed("the simulation blew up (scripted)")
 
     serve("sim", evaluate, connect=connect, worker_name="sim-broken", stop=stop_event)
-
-
-@pytest.fixture
-def broker(tmp_path):
-    port = free_port()
-    env: dict[str, Any] = {"port": port, "endpoint": endpoint(port), "procs": [], "spawned": []}
-    env["procs"].append(start_broker(port, str(tmp_path / "ledger.sqlite"), log_path=str(tmp_path / "b.log")))
-    yield env
-    for proc in env["spawned"]:
-        proc.terminate()
-        proc.join(10)
-        if proc.is_alive():
-            proc.kill()
-            proc.join()
-    stop(env["procs"])
 
 
 def _study(tmp_path: Path, name: str, *edits: tuple[str, str]) -> Path:
