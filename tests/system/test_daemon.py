@@ -30,6 +30,7 @@ from pathlib import Path
 
 import pytest
 
+from study_files import forrester_variant
 from simreal.broker.client import Client
 from simreal.broker.ledger import read_ledger
 from simreal.broker.processes import endpoint, free_port, spawn, start_broker, start_function_worker, stop, wait_workers
@@ -78,17 +79,6 @@ def system(tmp_path):
     s = System(tmp_path)
     yield s
     stop(s.procs)
-
-
-def _forrester_variant(tmp_path: Path, name: str, *edits: tuple[str, str]) -> Path:
-    """The shipped forrester study renamed to `name`, with (old, new) text edits; its path."""
-    text = (Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
-    for old, new in (('name = "forrester"', f'name = "{name}"'), *edits):
-        assert old in text, old
-        text = text.replace(old, new)
-    study = tmp_path / f"{name}.toml"
-    study.write_text(text)
-    return study
 
 
 def _wait(proc: subprocess.Popen, timeout: float, log: Path) -> None:
@@ -141,7 +131,7 @@ def test_killed_daemon_resumes_without_repeating_a_trial(system):
 
 
 def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, tmp_path):
-    study = _forrester_variant(
+    study = forrester_variant(
         tmp_path, "gate", ('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.85, 1.0] }'),
         ("max_fall_probability = 1.0", "max_fall_probability = 0.3"), ("max_iterations = 60", "max_iterations = 40"))
     system.start(real_delay=0.3)
@@ -158,7 +148,7 @@ def test_the_robot_gate_sends_no_real_trial_where_the_simulations_fall(system, t
 def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(system, tmp_path):
     # The asynchronous schedule fills every sim slot at once and the robot walks only when its ΔH/w wins;
     # with a sim budget the iterations left after it are the robot's (the main job's 125 sim + 25 real).
-    study = _forrester_variant(tmp_path, "share", ("min_iterations = 20", "min_iterations = 14"),
+    study = forrester_variant(tmp_path, "share", ("min_iterations = 20", "min_iterations = 14"),
                                ("max_iterations = 60", "max_iterations = 14\n\n[budget]\nmax_sim_trials = 6"))
     system.start(sim_delay=0.2, real_delay=0.3)
     _wait(system.optimize(study), 240, system.tmp / "daemon.log")
@@ -182,7 +172,7 @@ def test_once_the_sim_budget_is_spent_the_robot_gets_the_remaining_iterations(sy
 def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
     # A threshold every filtered ΔH is below: without the floor the study stops once min_iterations (4)
     # trials are told, before the robot has walked three times.
-    study = _forrester_variant(tmp_path, "floor", ("threshold = 0.002", "threshold = 1e6"),
+    study = forrester_variant(tmp_path, "floor", ("threshold = 0.002", "threshold = 1e6"),
                                ("min_iterations = 20", "min_iterations = 4\nmin_real_trials = 3"),
                                ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 6"))
     system.start(sim_delay=0.2, real_delay=0.3)
@@ -196,7 +186,7 @@ def test_the_entropy_criterion_waits_for_min_real_trials(system, tmp_path):
 def test_a_study_with_no_safe_real_point_and_no_simulation_left_stops_and_says_why(system, tmp_path):
     # Every simulation falls, so the fall model shuts the robot out everywhere; once the sims are spent
     # nothing can change that, and the daemon must stop instead of waiting for ever.
-    study = _forrester_variant(
+    study = forrester_variant(
         tmp_path, "nowhere", ('function = "forrester"', 'function = "forrester"\nfall_region = { x1 = [0.0, 1.0] }'),
         ("max_fall_probability = 1.0", "max_fall_probability = 0.3"),
         ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 8"))
@@ -221,7 +211,7 @@ class _RefuseAll:
 
 def test_a_robot_whose_every_candidate_is_refused_never_walks_and_the_study_ends(system, tmp_path):
     small_budget = ("max_iterations = 60", "max_iterations = 40\n\n[budget]\nmax_sim_trials = 8")
-    study = load_study(_forrester_variant(tmp_path, "refuse", small_budget))
+    study = load_study(forrester_variant(tmp_path, "refuse", small_budget))
     system.start(sim_delay=0.2, real_delay=0.3)
     check, deadline = _RefuseAll(), time.monotonic() + 120
     with Client(system.endpoint, timeout=20.0) as client:
@@ -285,7 +275,7 @@ def _state(daemon: OptimizerDaemon) -> dict:
 
 def _robot_only(tmp_path: Path, name: str) -> Path:
     """Forrester with the robot alone: the daemon's asks are the robot's."""
-    return _forrester_variant(tmp_path, name,
+    return forrester_variant(tmp_path, name,
                               ("[fidelities.sim]\ncost = 1.0", "[fidelities.sim]\nenabled = false\ncost = 1.0"))
 
 
@@ -466,7 +456,7 @@ def _until(predicate, timeout: float = 30.0) -> None:
 def test_while_the_robot_waits_for_a_sim_slot_the_same_state_is_not_asked_again_at_every_tick(system, tmp_path):
     # Before: each tick (0.5 s) asked MF-ES again and withdrew the answer, 20–60 % of a core beside the
     # robot's loop, for the same answer: the ask is a function of the told, pending and refused points.
-    study = load_study(_forrester_variant(tmp_path, "waits", ("[fidelities.real]\ncost = 5.0",
+    study = load_study(forrester_variant(tmp_path, "waits", ("[fidelities.real]\ncost = 5.0",
                                                               "[fidelities.real]\ncost = 500.0")))
     system.start(sims=1, sim_delay=60.0, real_delay=1.0)
     with Client(system.endpoint, timeout=20.0) as client:

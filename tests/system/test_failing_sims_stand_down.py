@@ -14,10 +14,10 @@ from __future__ import annotations
 import multiprocessing
 import signal
 import time
-from pathlib import Path
 
 import pytest
 
+from study_files import forrester_variant
 from simreal.broker.client import Client
 from simreal.broker.processes import start_function_worker, wait_workers
 from simreal.broker.worker_loop import TrialContext, TrialFailed
@@ -43,16 +43,6 @@ def _failing_sim_worker(connect: str) -> None:
     serve("sim", evaluate, connect=connect, worker_name="sim-broken", stop=stop_event)
 
 
-def _study(tmp_path: Path, name: str, *edits: tuple[str, str]) -> Path:
-    text = (Path(__file__).parents[2] / "studies" / "forrester.toml").read_text()
-    for old, new in (('name = "forrester"', f'name = "{name}"'), *edits):
-        assert old in text, old
-        text = text.replace(old, new)
-    path = tmp_path / f"{name}.toml"
-    path.write_text(text)
-    return path
-
-
 def _start_failing_sims(broker: dict) -> None:
     proc = multiprocessing.get_context("spawn").Process(target=_failing_sim_worker, args=(broker["endpoint"],))
     proc.start()
@@ -61,7 +51,7 @@ def _start_failing_sims(broker: dict) -> None:
 
 def test_a_study_whose_simulations_all_fail_ends_and_a_restart_agrees(broker, tmp_path):
     sims_only = ("[fidelities.real]\ncost = 5.0", "[fidelities.real]\nenabled = false\ncost = 5.0")
-    study = load_study(_study(tmp_path, "simfails", sims_only))
+    study = load_study(forrester_variant(tmp_path, "simfails", sims_only))
     _start_failing_sims(broker)
     deadline = time.monotonic() + 90
     with Client(broker["endpoint"], timeout=20.0) as client:
@@ -83,7 +73,7 @@ def test_a_study_whose_simulations_all_fail_ends_and_a_restart_agrees(broker, tm
 
 def test_with_failing_simulations_the_robot_goes_on_alone(broker, tmp_path):
     budget = ("max_iterations = 60", "max_iterations = 60\n\n[budget]\nmax_real_trials = 3")
-    study = load_study(_study(tmp_path, "simfailsrobot", budget))
+    study = load_study(forrester_variant(tmp_path, "simfailsrobot", budget))
     _start_failing_sims(broker)
     broker["procs"].append(start_function_worker(broker["port"], "--fidelity", "real", "--name", "robot",
                                                  log_path=str(tmp_path / "r.log")))

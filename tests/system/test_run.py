@@ -224,6 +224,20 @@ def _run_forrester(out: Path, port: int, *extra: str) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
+def _kill_hard_then_the_robots_trial_is_recorded(run: subprocess.Popen, out: Path, children: list[int],
+                                                 walking: str) -> None:
+    """SIGKILL the run (no stop code of its own runs): no child may outlive it, and the robot worker must
+    have stopped and reported the trial it walked before the broker stopped."""
+    run.kill()
+    run.wait()
+    deadline = time.monotonic() + 60
+    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not any(_alive(pid) for pid in children), "a child outlived the run"
+    record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
+    assert record.state in ("done", "interrupted"), (record.state, record.reasons)
+
+
 def test_a_run_killed_hard_leaves_no_child_and_the_robots_trial_is_recorded(tmp_path):
     out = tmp_path / "run"
     run = _run_forrester(out, free_port(), "forrester", "-k", "1", "--function-delay", "0.2", "30")
@@ -232,15 +246,7 @@ def test_a_run_killed_hard_leaves_no_child_and_the_robots_trial_is_recorded(tmp_
         walking = _wait_for_real_trial(run, out, timeout=120, walking_s=1.0)
         children = _children(out)
         assert len(children) == 3
-        run.kill()  # SIGKILL: no stop code of its own runs
-        run.wait()
-        deadline = time.monotonic() + 60
-        while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(pid) for pid in children), "a child outlived the run"
-        # the robot worker stopped (and reported) before the broker did
-        record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
-        assert record.state in ("done", "interrupted"), (record.state, record.reasons)
+        _kill_hard_then_the_robots_trial_is_recorded(run, out, children, walking)
     finally:
         _end(run)
         _stop_leftovers(children)
@@ -265,14 +271,7 @@ def test_a_broker_started_again_still_outlives_the_robot_worker_when_the_run_is_
         walking = _wait_for_real_trial(run, out, timeout=120, walking_s=1.0)
         children = _children(out)
         assert len(children) == 4 and broker in children  # broker, function sim worker, robot worker, new broker
-        run.kill()  # SIGKILL: no stop code of its own runs
-        run.wait()
-        deadline = time.monotonic() + 60
-        while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not any(_alive(pid) for pid in children), "a child outlived the run"
-        record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
-        assert record.state in ("done", "interrupted"), (record.state, record.reasons)
+        _kill_hard_then_the_robots_trial_is_recorded(run, out, children, walking)
     finally:
         _end(run)
         _stop_leftovers(children)
