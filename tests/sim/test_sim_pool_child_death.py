@@ -9,6 +9,7 @@ import threading
 
 import pytest
 
+from simreal.broker.processes import pid_alive
 from simreal.workers.sim.trial import SimTrialRunner
 from simreal.workers.sim.worker import scenario_for_task
 
@@ -33,15 +34,6 @@ def test_a_pool_process_killed_midwalk_fails_the_trial_with_the_reason_and_the_n
             killer.join()
             out = runner.run("ankle2d", EXPERT, repeats=2, seed=1)  # a fresh pool serves the next trial
             assert out["repeats"] == 2 and not out["fell"]
-            assert not any(_alive(p) for p in pids)  # the old pool's other process went with it
+            assert not any(pid_alive(p) for p in pids)  # the old pool's other process went with it
         finally:
             runner._terminate()  # the pool this test started, whatever happened above
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as f:  # a zombie is gone for our purpose
-        return f.read().split(")")[-1].split()[0] != "Z"

@@ -12,6 +12,7 @@ import time
 
 import pytest
 
+from simreal.broker.processes import pid_alive
 from simreal.broker.worker_loop import TrialFailed
 from simreal.workers.gait.scenarios import Scenario
 from simreal.workers.gait.sequence import MAX_PHASE_S, WalkSequence
@@ -67,15 +68,6 @@ runner.run(scenario, {"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05}, repeats=2, see
 """
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    with open(f"/proc/{pid}/stat") as f:  # a zombie is gone for our purpose
-        return f.read().split(")")[-1].split()[0] != "Z"
-
-
 def test_the_pool_does_not_outlive_a_worker_killed_hard_midwalk():
     proc = subprocess.Popen([sys.executable, "-c", CHILD], stdout=subprocess.PIPE, text=True)
     pool_pids: list[int] = []
@@ -83,20 +75,20 @@ def test_the_pool_does_not_outlive_a_worker_killed_hard_midwalk():
         pool_pids = [int(p) for p in proc.stdout.readline().split()]
         assert len(pool_pids) == 2
         time.sleep(3.0)  # both repeats are walking their 250 s now
-        assert all(_alive(p) for p in pool_pids)
+        assert all(pid_alive(p) for p in pool_pids)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(10)
         deadline = time.monotonic() + 10.0
-        while any(_alive(p) for p in pool_pids) and time.monotonic() < deadline:
+        while any(pid_alive(p) for p in pool_pids) and time.monotonic() < deadline:
             time.sleep(0.1)
-        assert not any(_alive(p) for p in pool_pids), "pool processes walk on without their worker"
+        assert not any(pid_alive(p) for p in pool_pids), "pool processes walk on without their worker"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait(10)
         proc.stdout.close()
         for pid in pool_pids:  # only the processes this test started
-            if _alive(pid):
+            if pid_alive(pid):
                 os.kill(pid, signal.SIGKILL)
 
 
@@ -128,7 +120,7 @@ def test_a_repeat_that_raises_ends_the_other_repeats_of_its_trial(tmp_path):
             with pytest.raises(RuntimeError, match="this repeat raises"):
                 runner.run(scenario, EXPERT, repeats=3, seed=0)
             # the other repeats walked 250 s each; the next trial must not queue behind them
-            assert not any(_alive(p) for p in pool_pids), "the trial's other repeats walk on"
+            assert not any(pid_alive(p) for p in pool_pids), "the trial's other repeats walk on"
             result = runner.run("ankle2d", EXPERT, repeats=2, seed=1)  # a fresh pool serves the next trial
             assert result["repeats"] == 2 and not result["fell"]
         finally:

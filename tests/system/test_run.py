@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 
 from simreal.broker.ledger import read_ledger
-from simreal.broker.processes import free_port
+from simreal.broker.processes import free_port, pid_alive
 
 pytestmark = pytest.mark.slow
 
@@ -46,18 +46,6 @@ def _run(out: Path, port: int, *extra: str) -> subprocess.Popen:
 
 def _children(out: Path) -> list[int]:
     return [int(p) for p in re.findall(r"\(pid (\d+)\)", (out / "run.log").read_text())]
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie is gone for our purpose; /proc says whether it is one
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
-    except OSError:
-        return False
 
 
 def test_a_short_ankle2d_run_completes(tmp_path):
@@ -86,7 +74,7 @@ def test_a_short_ankle2d_run_completes(tmp_path):
     assert len(robot) == 1 and {"--limit=ankle_tilt.p=0.0:2.0", "--limit=ankle_tilt.d=0.0:0.3"} <= set(robot[0])
     assert "on_spot_s = 1.5" in (out / "study.toml").read_text()
     assert {"broker.log", "sim-1.log", "fake-robot.log", "robot.log"} <= {p.name for p in (out / "logs").iterdir()}
-    assert not any(_alive(pid) for pid in _children(out)), "a process of the run outlived it"
+    assert not any(pid_alive(pid) for pid in _children(out)), "a process of the run outlived it"
 
 
 def test_a_check_that_refuses_every_candidate_keeps_the_robot_still(tmp_path):
@@ -148,7 +136,7 @@ def _interrupt_and_resume(first: subprocess.Popen, out: Path, port: int) -> None
     assert first.returncode == 130, stdout[-3000:]
     assert "resume with: simreal run --out" in stdout
     children = _children(out)
-    assert len(children) == 4 and not any(_alive(pid) for pid in children)
+    assert len(children) == 4 and not any(pid_alive(pid) for pid in children)
     done_before = {t.trial_id: t.cost for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.state == "done"}
 
     second = subprocess.Popen([sys.executable, "-m", "simreal.cli", "run", "--out", str(out), "--port", str(port),
@@ -192,7 +180,7 @@ def _wait_for_real_trial(proc: subprocess.Popen, out: Path, timeout: float, walk
 def _stop_leftovers(pids: list[int]) -> None:
     """Children a failing test left behind (the run's own, started by this test through it), by pid."""
     for pid in pids:
-        if _alive(pid):
+        if pid_alive(pid):
             os.kill(pid, signal.SIGKILL)
 
 
@@ -212,7 +200,7 @@ def test_ctrl_c_while_the_robot_walks_stops_it_first_and_its_trial_is_interrupte
         assert run.returncode == 130, stdout[-3000:]
         record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
         assert record.state == "interrupted", (record.state, record.reasons)
-        assert not any(_alive(pid) for pid in children), "a process of the run outlived it"
+        assert not any(pid_alive(pid) for pid in children), "a process of the run outlived it"
     finally:
         _end(run)
         _stop_leftovers(children)
@@ -231,9 +219,9 @@ def _kill_hard_then_the_robots_trial_is_recorded(run: subprocess.Popen, out: Pat
     run.kill()
     run.wait()
     deadline = time.monotonic() + 60
-    while any(_alive(pid) for pid in children) and time.monotonic() < deadline:
+    while any(pid_alive(pid) for pid in children) and time.monotonic() < deadline:
         time.sleep(0.2)
-    assert not any(_alive(pid) for pid in children), "a child outlived the run"
+    assert not any(pid_alive(pid) for pid in children), "a child outlived the run"
     record = next(t for t in read_ledger(str(out / "ledger.sqlite"))[1] if t.trial_id == walking)
     assert record.state in ("done", "interrupted"), (record.state, record.reasons)
 
@@ -337,7 +325,7 @@ def test_a_sim_worker_or_the_broker_that_dies_is_started_again_and_nothing_is_lo
         assert record.state == "done" and len(record.attempts) == 1, (record.state, record.reasons)  # not re-walked
         assert {t.state for t in trials} == {"done"}, [(t.trial_id, t.state, t.reasons) for t in trials]
         assert json.loads((out / "result.json").read_text())["iterations"] == len(trials)
-        assert len(children) == 5 and not any(_alive(p) for p in children), "a process of the run outlived it"
+        assert len(children) == 5 and not any(pid_alive(p) for p in children), "a process of the run outlived it"
     finally:
         _end(run)
         _stop_leftovers(children)
