@@ -111,6 +111,12 @@ def _outcome(ctx: TrialContext, evaluate: Callable[[TrialContext], dict], worker
         return "failure", {**base, "reason": f"evaluate returned an invalid result: {exc}", "interrupted": False}
 
 
+def _release(worker: str, assignment: dict, reason: str) -> tuple[str, dict]:
+    """The `release` request that hands `assignment`'s attempt back to the broker."""
+    return "release", {"worker": worker, "trial_id": assignment["trial_id"], "attempt": assignment["attempt"],
+                       "reason": reason}
+
+
 class _Worker:
     def __init__(self, fidelity: str, evaluate: Callable, connect: Any, zenoh_config: str | None,
                  name: str, on_ready: Callable[[], Any] | None, stop: threading.Event,
@@ -208,8 +214,7 @@ class _Worker:
                 if self.stop.is_set():
                     # Stopped while the pull was in flight: do not start it (for the robot: do not power up
                     # and walk after Ctrl-C).
-                    op, fields = "release", {"worker": self.name, "trial_id": a["trial_id"],
-                                             "attempt": a["attempt"], "reason": RELEASE_REASON}
+                    op, fields = _release(self.name, a, RELEASE_REASON)
                 else:
                     ctx = TrialContext(a["trial_id"], a["study"], a["fidelity"], a["attempt"], a["params"],
                                        {k: (float(v[0]), float(v[1])) for k, v in a["bounds"].items()},
@@ -222,9 +227,7 @@ class _Worker:
                     if op == "failure" and self.fidelity == "sim" and self.stop.is_set():
                         # A simulation this worker's stop cut short is handed back, not failed: it has no
                         # effects, and an attempt spent by each Ctrl-C would fail a trial after three stops.
-                        op, fields = "release", {"worker": self.name, "trial_id": a["trial_id"],
-                                                 "attempt": a["attempt"],
-                                                 "reason": f"{SIM_STOPPED_REASON} ({fields['reason'][:200]})"}
+                        op, fields = _release(self.name, a, f"{SIM_STOPPED_REASON} ({fields['reason'][:200]})")
                     elif op == "failure":
                         log.warning("trial %s %s: %s", a["trial_id"],
                                     "interrupted" if fields["interrupted"] else "failed", fields["reason"])
