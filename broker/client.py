@@ -67,11 +67,13 @@ class Client:
     def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
         """Trials from the ledger in submission order, fetched in pages."""
         records: list[TrialRecord] = []
+        after = 0  # the broker's cursor on the submission order
         while True:
-            reply = self._call("trials", study=study, state=state, offset=len(records), limit=200)
+            reply = self._call("trials", study=study, state=state, after=after, limit=200)
             records += [TrialRecord.from_dict(r) for r in reply["records"]]
             if not reply.get("more") or not reply["records"]:
                 return records
+            after = int(reply["next"])
 
     def wait(self, trial_id: str, timeout: float | None = None) -> TrialRecord:
         """Block until the trial is done, failed, interrupted or abandoned (TimeoutError after `timeout`)."""

@@ -36,10 +36,12 @@ class OperatorOps:
 
     def _op_trials(self: "Dispatch", body: dict, handle: int, now: float) -> None:
         pool = self.by_study.get(body["study"], []) if body["study"] else self.trials.values()
-        chosen = [t for t in pool if body["state"] is None or t.state == body["state"]]
-        page = chosen[body["offset"]:body["offset"] + body["limit"]]
+        # a cursor on the submission order, not an offset: a trial that changes state between two pages
+        # would shift an offset's window and be skipped or listed twice
+        chosen = [t for t in pool if t.seq > body["after"] and (body["state"] is None or t.state == body["state"])]
+        page = chosen[:body["limit"]]
         self._emit(Reply(handle, {"ok": True, "records": [t.record() for t in page],
-                                  "more": body["offset"] + body["limit"] < len(chosen)}))
+                                  "more": len(chosen) > len(page), "next": page[-1].seq if page else body["after"]}))
 
     def _op_finished(self: "Dispatch", body: dict, handle: int, now: float) -> None:
         if body["study"] not in self.studies:

@@ -233,7 +233,7 @@ REQUESTS: dict[str, dict[str, tuple[Check, Any]]] = {
     "get": {"trial_id": (name, REQUIRED)},
     "wait": {"trial_id": (name, REQUIRED), "wait": (number(0.0, 30.0), 0.0)},
     "trials": {"study": (optional(name), None), "state": (optional(one_of(STATES)), None),
-               "offset": (integer(0, 2**63 - 1), 0), "limit": (integer(1, 1000), 500)},
+               "after": (integer(0, 2**63 - 1), 0), "limit": (integer(1, 1000), 500)},
     "finished": {"study": (name, REQUIRED), "after": (integer(0, 2**63 - 1), 0),
                  "since": (optional(number()), None), "wait": (number(0.0, 30.0), 0.0)},
     "status": {},

@@ -428,3 +428,17 @@ def test_only_the_lease_holder_can_release_and_a_real_trial_is_requeued_not_inte
     assert (assignment["trial_id"], assignment["attempt"]) == ("r1", 2)
     h.result("robot", "r1", 2)
     assert h.d.trials["r1"].state == "done"
+
+
+def test_trials_pages_by_a_cursor_so_a_state_change_between_pages_skips_nothing(h):
+    for k in range(1, 6):
+        h.submit(f"t{k}")
+    _, first = h.req("trials", study="s", state="queued", limit=2)
+    assert [r["trial_id"] for r in first["records"]] == ["t1", "t2"] and first["more"]
+    h.pull("w")  # t1 leaves the queued state: an offset of 2 would now start at t4 and skip t3
+    _, second = h.req("trials", study="s", state="queued", after=first["next"], limit=2)
+    assert [r["trial_id"] for r in second["records"]] == ["t3", "t4"] and second["more"]
+    _, last = h.req("trials", study="s", state="queued", after=second["next"], limit=2)
+    assert [r["trial_id"] for r in last["records"]] == ["t5"] and not last["more"]
+    _, empty = h.req("trials", study="s", after=last["next"])
+    assert empty["records"] == [] and not empty["more"] and empty["next"] == last["next"]
