@@ -275,3 +275,25 @@ def test_the_robot_worker_command_refuses_a_bad_limit(capsys):
 
     assert main(["worker", "robot", "--port", "/nonexistent", "--limit", "ankle_tilt.p=1"]) == 2
     assert "error: --limit 'ankle_tilt.p=1'" in capsys.readouterr().err
+
+
+class _BrokenProgress(TrialContext):
+    """A context whose progress callback fails mid-walk, as a bug in the worker's code would."""
+
+    def progress(self, fraction: float, message: str | None = None) -> None:
+        if fraction > 0.2:
+            raise RuntimeError("a bug in a progress callback")
+
+
+def test_an_unexpected_error_mid_walk_stops_safely_and_asks_for_a_reset(fake_robot_factory):
+    fake = fake_robot_factory()
+    prompts: list[str] = []
+    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False)
+    worker.on_ready()
+    ctx = _walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}, on_spot_s=3.0)
+    broken = _BrokenProgress(**{k: getattr(ctx, k) for k in ("trial_id", "study", "fidelity", "attempt", "params",
+                                                             "bounds", "repeats", "seed", "task")})
+    with pytest.raises(RuntimeError, match="a bug"):
+        worker.evaluate(broken)
+    worker.on_ready()  # the robot moved and stopped somewhere: the operator must look before the next walk
+    assert len(prompts) == 2 and "unexpected error" in prompts[-1] and "reset" in prompts[-1], prompts

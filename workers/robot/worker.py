@@ -108,6 +108,9 @@ class RobotWorker:
         except PlantFault as exc:
             self.needs_reset = f"the last trial failed ({exc})"
             raise TrialFailed(str(exc)) from None
+        except Exception as exc:  # a bug: the plant has stopped the walk safely, but the robot may be anywhere
+            self.needs_reset = f"the last trial stopped on an unexpected error ({type(exc).__name__}: {exc})"
+            raise
         finally:
             self.in_trial = False
             self.trials += 1
