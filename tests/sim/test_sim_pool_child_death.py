@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 
 import pytest
 
@@ -26,7 +27,7 @@ def test_a_pool_process_killed_midwalk_fails_the_trial_with_the_reason_and_the_n
     with SimTrialRunner(2, repeat_timeout=60.0) as runner:
         try:
             runner.run(short, EXPERT, repeats=2, seed=0)  # both processes started and idle: no kill mid-import
-            pids = [p.pid for p in runner._get_pool()._pool]
+            pids = runner._get_pool().pids
             killer = threading.Timer(1.0, os.kill, (pids[0], signal.SIGKILL))  # a process this test started
             killer.start()
             with pytest.raises(RuntimeError, match=r"simulation process died mid-trial \(SIGKILL"):
@@ -37,3 +38,29 @@ def test_a_pool_process_killed_midwalk_fails_the_trial_with_the_reason_and_the_n
             assert not any(pid_alive(p) for p in pids)  # the old pool's other process went with it
         finally:
             runner._terminate()  # the pool this test started, whatever happened above
+
+
+def _waitable(pid: int) -> bool:
+    """Dead, all its threads too, and not yet reaped: what the pool's exit-code check sees (a killed
+    process's /proc state is Z while its other threads are still going)."""
+    return os.waitid(os.P_PID, pid, os.WEXITED | os.WNOHANG | os.WNOWAIT) is not None
+
+
+def test_a_pool_process_that_died_between_trials_does_not_fail_or_stall_the_next_trial():
+    # multiprocessing.Pool's idle processes wait on a shared queue under one lock: the one killed while it
+    # held the lock hung every later trial (1 in 6 runs here), and one not yet replaced failed the trial
+    with SimTrialRunner(2, repeat_timeout=60.0) as runner:
+        try:
+            runner.run("ankle2d", EXPERT, repeats=2, seed=0)
+            for k in range(3):
+                victim = runner._get_pool().pids[k % 2]
+                os.kill(victim, signal.SIGKILL)  # a process this test started, idle between trials
+                while not _waitable(victim):
+                    time.sleep(0.01)
+                started = time.monotonic()
+                out = runner.run("ankle2d", EXPERT, repeats=2, seed=1 + k)  # nothing of it was lost
+                assert out["repeats"] == 2 and not out["fell"]
+                assert time.monotonic() - started < 30.0  # not the 60 s repeat timeout
+                assert victim not in runner._get_pool().pids  # replaced
+        finally:
+            runner._terminate()

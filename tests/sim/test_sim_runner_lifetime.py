@@ -63,7 +63,7 @@ from simreal.workers.sim.worker import scenario_for_task
 scenario = scenario_for_task({"scenario": "ankle2d", "sequence": {"on_spot_s": 250.0, "forward_s": 0.0}})
 runner = SimTrialRunner(2)
 pool = runner._get_pool()
-print(" ".join(str(p.pid) for p in pool._pool), flush=True)
+print(" ".join(str(p) for p in pool.pids), flush=True)
 runner.run(scenario, {"ankle_tilt.p": 0.1, "ankle_tilt.d": 0.05}, repeats=2, seed=0)
 """
 
@@ -115,7 +115,7 @@ def test_a_repeat_that_raises_ends_the_other_repeats_of_its_trial(tmp_path):
     fields = {f.name: getattr(long, f.name) for f in dataclasses.fields(Scenario)}
     scenario = _OneRepeatRaises(**fields, marker=str(tmp_path / "raised"), parent=os.getpid())
     with SimTrialRunner(2) as runner:
-        pool_pids = [p.pid for p in runner._get_pool()._pool]
+        pool_pids = runner._get_pool().pids
         try:
             with pytest.raises(RuntimeError, match="this repeat raises"):
                 runner.run(scenario, EXPERT, repeats=3, seed=0)

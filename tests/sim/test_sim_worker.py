@@ -84,3 +84,14 @@ def test_worker_command_rejects_bad_options(bad):
     out = subprocess.run([sys.executable, "-m", "simreal.cli", "worker", "sim", *bad],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and bad[0] in out.stderr, out.stderr
+
+
+def test_more_jobs_than_cores_is_warned_about_before_anything_else():
+    jobs = len(os.sched_getaffinity(0)) + 1
+    # --nice 20 ends the command right after the warning, before it would look for a broker
+    out = subprocess.run([sys.executable, "-m", "simreal.cli", "worker", "sim", "--jobs", str(jobs), "--nice", "20"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and f"warning: --jobs {jobs} is more than the" in out.stderr, out.stderr
+    fine = subprocess.run([sys.executable, "-m", "simreal.cli", "worker", "sim", "--jobs", "1", "--nice", "20"],
+                          capture_output=True, text=True, timeout=60)
+    assert fine.returncode == 2 and "warning" not in fine.stderr, fine.stderr

@@ -32,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         print("error: --jobs must be ≥ 1", file=sys.stderr)
         return 2
+    cores = len(os.sched_getaffinity(0))
+    if args.jobs > cores:  # allowed (a shared machine's cores may free up), but each walk then runs slower
+        print(f"warning: --jobs {args.jobs} is more than the {cores} cores this process may use; the "
+              "simulations share them and each trial takes longer", file=sys.stderr)
     if not 0 <= args.nice <= 19:
         print("error: --nice must be in 0..19", file=sys.stderr)
         return 2

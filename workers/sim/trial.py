@@ -10,9 +10,6 @@ whatever J is, and repeats differ (sensor noise, start state, pushes: the simula
 """
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-import signal
 import threading
 import time
 from typing import Callable
@@ -20,6 +17,7 @@ from typing import Callable
 import numpy as np
 
 from simreal.workers.gait.scenarios import Scenario, get_scenario
+from simreal.workers.sim.walker_pool import WalkerPool
 
 
 def repeat_seeds(seed: int, repeats: int) -> list[int]:
@@ -86,32 +84,6 @@ def aggregate(scenario: Scenario, params: dict[str, float], walks: list[dict], w
     return out
 
 
-def _exit_with_parent(parent_pid: int, poll_s: float = 0.5) -> None:
-    """Pool initializer: a thread that ends this process once its parent is gone (a SIGKILLed worker's
-    pool would otherwise walk on as orphans until their walk ends). Ctrl-C in a terminal reaches the whole
-    process group: it is the parent's to handle (it cancels the trial and ends the pool), not a death of
-    this process that would cost the trial an attempt."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-    def watch() -> None:
-        while os.getppid() == parent_pid:
-            time.sleep(poll_s)
-        os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-def _exit_text(code: int) -> str:
-    """A process's exit code in words (negative: the signal that ended it)."""
-    if code >= 0:
-        return f"exit code {code}"
-    try:
-        name = signal.Signals(-code).name
-    except ValueError:
-        name = f"signal {-code}"
-    return f"{name}, e.g. the OOM killer" if -code == signal.SIGKILL else name
-
-
 class SimTrialRunner:
     """Runs sim trials; with jobs > 1 over a pool of spawn-started processes kept across trials."""
 
@@ -123,12 +95,9 @@ class SimTrialRunner:
         self._pool = None
         self._lock = threading.Lock()
 
-    def _get_pool(self):
-        if self._pool is None:
-            # spawn: PyBullet and Zenoh state must not be inherited through fork (REFERENCE.md §9); each
-            # pool process ends with its parent, also mid-walk (an idle one would see its queue close)
-            self._pool = mp.get_context("spawn").Pool(self.jobs, initializer=_exit_with_parent,
-                                                      initargs=(os.getpid(),))
+    def _get_pool(self) -> WalkerPool:
+        if self._pool is None or self._pool.closed:
+            self._pool = WalkerPool(self.jobs)
         return self._pool
 
     def run(self, scenario: Scenario | str, params: dict[str, float], repeats: int = 1, seed: int = 0,
@@ -167,45 +136,24 @@ class SimTrialRunner:
         """Fill `walks` from the pool. A trial that ends early (cancel, timeout, a repeat that raised, a dead process)
         terminates the repeats still running: nobody wants them, and the next trial would queue behind."""
         pool = self._get_pool()
-        # the processes that take this trial's repeats: the pool replaces one that dies (the OOM killer) but
-        # drops the repeat it was walking, whose result would then never come
-        processes = list(pool._pool)
-        pending = {k: pool.apply_async(_run_repeat, (sc, params, s, sim_config, False, trace))
-                   for k, s in enumerate(seeds)}
-        done, last = 0, time.monotonic()
-        try:
-            while pending:
-                if cancelled is not None and cancelled.is_set():
-                    raise RuntimeError("cancelled")
-                dead = [proc for proc in processes if proc.exitcode is not None]
-                if dead:
-                    raise RuntimeError(f"a simulation process died mid-trial ({_exit_text(dead[0].exitcode)}), "
-                                       "its repeat is lost; the pool was restarted")
-                if time.monotonic() - last > self.repeat_timeout:
-                    raise RuntimeError(f"no repeat finished within {self.repeat_timeout:.0f} s "
-                                       "(a simulation process hung or died); the pool was restarted")
-                for k in [k for k, r in pending.items() if r.ready()]:
-                    walks[k] = pending.pop(k).get()  # re-raises a repeat's exception here
-                    done, last = done + 1, time.monotonic()
-                    if progress is not None:
-                        progress(done, len(seeds))
-                if pending:
-                    next(iter(pending.values())).wait(0.05)
-        except BaseException:
-            if pending:
-                self._terminate()
-            raise
+
+        def take(k: int, walk: dict) -> None:
+            walks[k] = walk
+            if progress is not None:
+                progress(sum(w is not None for w in walks), len(seeds))
+
+        pool.map(_run_repeat, [(sc, params, s, sim_config, False, trace) for s in seeds], take,
+                 should_stop=cancelled.is_set if cancelled is not None else (lambda: False),
+                 timeout=self.repeat_timeout)
 
     def _terminate(self) -> None:
         if self._pool is not None:
             self._pool.terminate()
-            self._pool.join()
             self._pool = None
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.close()
-            self._pool.join()
             self._pool = None
 
     def __enter__(self) -> "SimTrialRunner":
