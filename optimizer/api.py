@@ -32,6 +32,11 @@ FIDELITIES: dict[str, float] = {"sim": 0.0, "real": 1.0}
 HYPERPARAMETER_MODES = ("fixed", "fit", "fit_lengthscales")
 
 
+# p_min's EP grows as the cube of the representers: one 2D decision took 0.2 s with 50, 6 s with 200 and
+# 27 s with 400 on this project's 2-core machine, and 800 ran out of its memory
+MAX_REPRESENTERS = 400
+
+
 class NoFeasiblePoint(RuntimeError):
     """No point satisfies the constraints of an ask (e.g. every real candidate is predicted to fall)."""
 
@@ -129,8 +134,8 @@ class MultiFidelityEntropySearch:
         if hyperparameters not in HYPERPARAMETER_MODES:
             raise ValueError(f"hyperparameters must be one of {', '.join(HYPERPARAMETER_MODES)}, "
                              f"not {hyperparameters!r}")
-        if n_representers < 2 or n_innovations < 1 or n_starts < 1:
-            raise ValueError("need n_representers >= 2, n_innovations >= 1, n_starts >= 1")
+        if not 2 <= n_representers <= MAX_REPRESENTERS or n_innovations < 1 or n_starts < 1:
+            raise ValueError(f"need 2 <= n_representers <= {MAX_REPRESENTERS}, n_innovations >= 1, n_starts >= 1")
         self.bounds = b
         self.dim = len(b)
         self.costs = {k: float(v) for k, v in costs.items()}

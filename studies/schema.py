@@ -241,6 +241,9 @@ def _check_sequence(changes: Any, scenario) -> None:
         raise StudyError(f"task.sequence: {exc}") from None
 
 
+MIN_RELATIVE_WIDTH = 1e-6  # a parameter's width against its magnitude: ≥ 4·10⁹ floats across [lo, hi]
+
+
 def _parse_bounds(data: dict) -> dict[str, tuple[float, float]]:
     params = data.get("parameters")
     if not isinstance(params, dict) or not params:
@@ -253,6 +256,12 @@ def _parse_bounds(data: dict) -> dict[str, tuple[float, float]]:
         lo, hi = (_number(v, key) for v in value)
         if not lo < hi:
             raise StudyError(f"{key}: bounds reversed or empty ({lo} ≥ {hi}); write [low, high]")
+        if not math.isfinite(hi - lo):
+            raise StudyError(f"{key}: the range [{lo}, {hi}] is wider than a float holds; narrow it")
+        # the optimizer works in [0, 1]: a range this narrow against its values leaves too few floats in it
+        if hi - lo < MIN_RELATIVE_WIDTH * max(abs(lo), abs(hi)):
+            raise StudyError(f"{key}: the range [{lo}, {hi}] is too narrow for values of this size (its width is "
+                             f"below {MIN_RELATIVE_WIDTH:g} of them); rescale or shift the parameter")
         bounds[name] = (lo, hi)
     return bounds
 
@@ -346,10 +355,13 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     model = _parse_dataclass(Model, _table(data, "model"), "model", {
         "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
         "mean_sim": {}, "mean_error": {}, "noise_sim": pos, "noise_error": pos, "representers": posint})
-    from simreal.optimizer.api import HYPERPARAMETER_MODES  # the optimizer's list, not a copy of it
+    from simreal.optimizer.api import HYPERPARAMETER_MODES, MAX_REPRESENTERS  # the optimizer's, not copies
 
     if model.representers < 2:  # p_min over fewer than two points is no distribution (optimizer/api.py)
         raise StudyError(f"model.representers must be ≥ 2, not {model.representers}")
+    if model.representers > MAX_REPRESENTERS:  # else the first decision takes minutes or all the memory
+        raise StudyError(f"model.representers must be ≤ {MAX_REPRESENTERS}, not {model.representers}: p_min's "
+                         "cost grows as its cube (400 take ≈ 30 s per decision, 800 ran out of memory)")
     if model.hyperparameters not in HYPERPARAMETER_MODES:
         raise StudyError(f"model.hyperparameters must be one of {', '.join(map(repr, HYPERPARAMETER_MODES))}, "
                          f"not {model.hyperparameters!r}")

@@ -65,6 +65,7 @@ def test_a_study_file_by_path(tmp_path):
         ("[termination]\nmin_real_trials = 1.5\n", "termination.min_real_trials"),
         ("[model]\nhyperparameters = 'fit_all'\n", "model.hyperparameters must be one of 'fixed', 'fit'"),
         ("[model]\nrepresenters = 1\n", "model.representers must be ≥ 2"),
+        ("[model]\nrepresenters = 500\n", "model.representers must be ≤ 400"),
     ],
 )
 def test_bad_keys_and_values_are_named(extra, key):
@@ -75,6 +76,21 @@ def test_bad_keys_and_values_are_named(extra, key):
 def test_reversed_bounds_are_named():
     with pytest.raises(StudyError, match=r"parameters\.x1: bounds reversed"):
         parse_study(BASE.replace("[0.0, 1.0]", "[1.0, 0.0]"))
+
+
+@pytest.mark.parametrize("bounds, match", [
+    ("[-1e308, 1e308]", "wider than a float holds"),
+    ("[1000.0, 1000.0001]", "too narrow for values of this size"),
+])
+def test_bounds_the_optimizer_cannot_resolve_are_named(bounds, match):
+    with pytest.raises(StudyError, match=r"parameters\.x1: .*" + match):
+        parse_study(BASE.replace("[0.0, 1.0]", bounds))
+
+
+def test_a_narrow_range_near_zero_and_a_wide_one_stay_allowed():
+    assert parse_study(BASE.replace("[0.0, 1.0]", "[0.0, 1e-9]")).bounds["x1"] == (0.0, 1e-9)
+    assert parse_study(BASE.replace("[0.0, 1.0]", "[-1e300, 1e300]")).bounds["x1"] == (-1e300, 1e300)
+    assert parse_study(BASE.replace("[0.0, 1.0]", "[1000.0, 1000.01]")).bounds["x1"] == (1000.0, 1000.01)
 
 
 def test_unknown_study_name_lists_the_shipped_ones():
