@@ -120,6 +120,19 @@ def safety_options(study: Study) -> dict[str, Any]:
     return out
 
 
+def _shown(value: Any) -> str:
+    return "(unset)" if not isinstance(value, (str, int, float, bool, list, dict, type(None))) else json.dumps(value)
+
+
+def _key_order(*settings: dict[str, Any]) -> Callable[[str], tuple[int, int]]:
+    """Keys in the study's own order (model, termination, budget, safety ...), a dropped one where it was."""
+    order: dict[str, tuple[int, int]] = {}
+    for rank, table in enumerate(settings):
+        for k, key in enumerate(table):
+            order.setdefault(key, (rank, k))
+    return lambda key: order[key]
+
+
 def _ours(record: Any) -> bool:
     """Is the trial a decision of this study's daemon (its numbers in `meta`), not one submitted by hand?"""
     return "delta_h" in (getattr(record, "meta", None) or {})
@@ -189,6 +202,8 @@ class OptimizerDaemon:
     _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
     _given_up: set[str] = field(init=False, default_factory=set)  # real trials the operator abandoned
     _robot_declined: tuple | None = field(init=False, default=None)  # the state in which a sim won, no slot free
+    _settings_recorded: bool = field(init=False, default=False)  # this process's settings are in a trial's meta
+    settings_changes: list[str] = field(init=False, default_factory=list)  # since the ledger's last decision
 
     def __post_init__(self) -> None:
         self.opt = make_optimizer(self.study, self.seed)
@@ -206,11 +221,29 @@ class OptimizerDaemon:
                                            t.min_real_trials)
 
     # ------------------------------------------------------------------ rebuild from the ledger
+    def _compare_settings(self, records: list) -> None:
+        """Name what the study file changed since the ledger's last decision. The broker refuses other bounds
+        or another task; the rest (the model, budget, termination, safety) may change on purpose, a budget
+        raised for the night, but the operator should see it: the decisions from here on use the new ones."""
+        recorded = [r.meta["settings"] for r in sorted(records, key=lambda r: r.created)
+                    if isinstance((getattr(r, "meta", None) or {}).get("settings"), dict)]
+        if not recorded:
+            return  # a new study, or a ledger from before the settings were recorded
+        old, new = recorded[-1], self.study.settings()
+        missing = object()
+        self.settings_changes = [f"{key} {_shown(old.get(key, missing))} → {_shown(new.get(key, missing))}"
+                                 for key in sorted(set(old) | set(new), key=_key_order(new, old))
+                                 if old.get(key, missing) != new.get(key, missing)]
+        if self.settings_changes:
+            log.warning("study %s: its settings differ from those of the ledger's last decision, and the decisions "
+                        "from now on use the new ones: %s", self.study.name, "; ".join(self.settings_changes))
+
     def rebuild(self) -> None:
         """Register the study and rebuild the optimizer from every trial the ledger holds for it: the same
         state as a daemon that had run through (told, pending, counted)."""
         self.client.create_study(self.study.name, self.study.broker_spec())
         records = self.client.trials(study=self.study.name)
+        self._compare_settings(records)
         for record in sorted(records, key=lambda r: r.created):  # decisions in the order they were made
             meta = getattr(record, "meta", None) or {}
             if meta.get("free") and "delta_h" in meta:
@@ -422,10 +455,13 @@ class OptimizerDaemon:
         meta = {"delta_h": float(s.gain), "gain_per_cost": float(s.gain_per_cost), "entropy": float(s.entropy),
                 "gains": {k: float(v) for k, v in s.gains.items()}, "free": free, "filtered": filtered,
                 "told": len(self.opt.told), "choice": s.choice, "stop_value": float(s.stop_value)}
+        if not self._settings_recorded:  # once per daemon process: what a resume compares its study with
+            meta["settings"] = self.study.settings()
         repeats = self.study.fidelities[fidelity].repeats
         trial_seed = (self.seed * 1_000_003 + self._submitted) % 2**31
         trial_id = self.client.submit(self.study.name, fidelity, params, repeats=repeats, seed=trial_seed,
                                       meta=meta)
+        self._settings_recorded = True
         self._submitted += 1
         self._count(trial_id, fidelity)
         self._pending[trial_id] = _Pending(trial_id, np.asarray(s.x, float), fidelity)

@@ -137,11 +137,32 @@ class Study:
     def costs(self) -> dict[str, float]:
         return {name: f.cost for name, f in self.fidelities.items() if f.enabled}
 
+    def settings(self) -> dict[str, Any]:
+        """Everything that steers the optimizer beyond the broker's spec (bounds, task), flat with dotted
+        keys as JSON values: the daemon records it with its decisions and names what changed on a resume."""
+        flat: dict[str, Any] = {}
+
+        def walk(prefix: str, value: Any) -> None:
+            if isinstance(value, dict) and value:
+                for key, item in value.items():
+                    walk(f"{prefix}.{key}" if prefix else str(key), item)
+            else:
+                flat[prefix] = list(value) if isinstance(value, tuple) else value
+
+        walk("", {_TOML_NAMES.get(k, k): v for k, v in dataclasses.asdict(self).items() if k not in _NOT_SETTINGS})
+        return flat
+
     def broker_spec(self) -> dict[str, Any]:
         """What the broker keeps of the study and hands to workers with each trial."""
         return {"bounds": {k: [lo, hi] for k, (lo, hi) in self.bounds.items()}, "task": dict(self.task)}
 
 
+_NOT_SETTINGS = ("name", "task", "bounds", "description", "source")  # the broker's spec, or no setting
+_TOML_NAMES = {  # Study fields by the study file's keys
+    "max_fall_probability": "safety.max_fall_probability", "safe_cost_limit": "safety.max_real_cost",
+    "safe_confidence": "safety.confidence", "safe_start": "safety.safe_start", "safe_step": "safety.step",
+    "safe_anchor_margin": "safety.anchor_margin", "recommend_fall_cost": "safety.recommend_fall_cost",
+    "safety_check": "safety.check", "sim_slots_extra": "schedule.sim_slots_extra"}
 _TOP_KEYS = {"name", "description", "task", "parameters", "fidelities", "model", "termination", "budget",
              "safety", "schedule"}
 _FIDELITY_DEFAULTS = {"sim": Fidelity(10.0, 3, True), "real": Fidelity(50.0, 1, True)}

@@ -481,3 +481,32 @@ def test_while_the_robot_waits_for_a_sim_slot_the_same_state_is_not_asked_again_
         _feed(daemon, client, 0)
         daemon.schedule(workers)
         assert daemon.opt._decisions > asked + 2
+
+
+def test_a_resume_with_changed_settings_names_each_change_and_one_without_says_nothing(broker, tmp_path, caplog):
+    # Before, a study file edited between a run and its resume was used without a word (the broker refuses
+    # only other bounds or another task).
+    path = forrester_variant(tmp_path, "edited")
+    sims = [{"fidelity": "sim", "alive": True}]  # free sim slots: the daemon submits, no worker needed
+    with Client(broker["endpoint"], timeout=20.0) as client:
+        first = OptimizerDaemon(load_study(path), client, seed=0)
+        first.rebuild()
+        first.schedule(sims)
+        assert [bool(t.meta.get("settings")) for t in client.trials(study="edited")] == [True, False]
+        same = OptimizerDaemon(load_study(path), client, seed=0)
+        with caplog.at_level("WARNING", logger="simreal.optimizer.daemon"):
+            same.rebuild()
+        assert same.settings_changes == [] and "settings differ" not in caplog.text
+
+        text = path.read_text().replace("max_iterations = 60", "max_iterations = 90")
+        path.write_text(text.replace("noise_sim = 0.01", "noise_sim = 0.02"))
+        edited = OptimizerDaemon(load_study(path), client, seed=0)
+        with caplog.at_level("WARNING", logger="simreal.optimizer.daemon"):
+            edited.rebuild()
+        assert edited.settings_changes == ["model.noise_sim 0.01 → 0.02", "termination.max_iterations 60 → 90"]
+        assert "termination.max_iterations 60 → 90" in caplog.text
+        edited.schedule(sims * 2)  # a free slot more: its decision records the new settings, which the
+        assert len(client.trials(study="edited")) == 3  # next resume compares with
+        again = OptimizerDaemon(load_study(path), client, seed=0)
+        again.rebuild()
+        assert again.settings_changes == []
