@@ -469,7 +469,8 @@ class MultiFidelityEntropySearch:
         With a safe set the minimizer is sought inside it (gains the robot has walked safely near; the
         safe starts count), so that the recommendation is never a place the robot was not allowed to go;
         max_fall_probability: and where P(fall) ≤ p, the gate the real trials had (the safe starts pass
-        as in `ask`); without a safe set, or before it holds any point, over the whole box."""
+        as in `ask`). Without a safe set the gate and the refused balls still hold, over the whole box. Where
+        no point passes them (an empty safe set, every point gated), the minimizer over the whole box."""
         post = self.gp.posterior()
         s_fall = self.recommend_fall_cost
 
@@ -481,15 +482,18 @@ class MultiFidelityEntropySearch:
             return -m[:, None]
 
         data = self.gp.x if len(self.gp) else None
-        inside = self._real_feasibility(max_fall_probability) if self.safety is not None else None
+        inside = self._real_feasibility(max_fall_probability)
         best = None
         if inside is not None:
-            near = self._safe_candidates(self._rng(2))
-            parts = [p for p in (data, self.safety.seeds, near) if p is not None and len(p)]
-            starts = np.vstack(parts) if parts else None
+            starts = data
+            if self.safety is not None:
+                near = self._safe_candidates(self._rng(2))
+                parts = [p for p in (data, self.safety.seeds, near) if p is not None and len(p)]
+                starts = np.vstack(parts) if parts else None
             best = maximize(neg_cost, self.dim, self._rng(1), (1.0,), extra_starts=starts, n_starts=256,
                             n_local=3, iters=12, feasible={1.0: inside})
-            _consider_seeds(best, neg_cost, self._gated_seeds(max_fall_probability))
+            if self.safety is not None:
+                _consider_seeds(best, neg_cost, self._gated_seeds(max_fall_probability))
             if not np.isfinite(best[1.0][1]):
                 best = None
         if best is None:

@@ -228,3 +228,21 @@ def test_anchor_margin_zero_keeps_the_best_walk_and_bad_margins_are_refused():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="anchor margin"):
             SafeRealRegion(50.0, 2.0, np.zeros((0, 1)), step=0.1, anchor_margin=bad)
+
+
+def test_without_a_safe_set_the_recommendation_still_keeps_to_the_fall_gate():
+    """Before, a study without a safe set (no safety.max_real_cost) had its recommendation over the whole
+    box whatever the gate: gains where the simulation fell, which the robot would never have been sent."""
+    opt = MultiFidelityEntropySearch([(0.0, 1.0)], {"sim": 1.0, "real": 5.0}, 0, **MODEL)
+    _tell_sims(opt)
+    for x, y in ((0.35, 30.0), (0.45, 26.0), (0.5, 22.0)):
+        opt.tell([x], "real", y)
+    for x in (0.48, 0.5, 0.52, 0.5, 0.55):
+        opt.tell([x], "sim", f_sim(x), fell=True)
+    free = opt.recommend()[0]
+    assert opt.fall_probability([free])[0] > 0.1
+    gated = opt.recommend(max_fall_probability=0.1)[0]
+    assert opt.fall_probability([gated])[0] <= 0.1 + 1e-9 and abs(gated[0] - free[0]) > 0.05
+    assert opt.recommend(max_fall_probability=1.0)[0] == pytest.approx(free)
+    # a gate nothing passes: the minimizer over the whole box, as documented
+    assert opt.recommend(max_fall_probability=0.0)[0] == pytest.approx(free)
