@@ -64,3 +64,29 @@ def test_a_pool_process_that_died_between_trials_does_not_fail_or_stall_the_next
                 assert victim not in runner._get_pool().pids  # replaced
         finally:
             runner._terminate()
+
+
+def test_a_pool_process_that_dies_idle_during_a_trial_costs_that_trial_nothing():
+    # 3 processes, 2 repeats: one of them holds no repeat. Before, any death in the pool failed the trial.
+    long = scenario_for_task({"scenario": "ankle2d", "sequence": {"on_spot_s": 60.0, "forward_s": 0.0}})
+    with SimTrialRunner(3, repeat_timeout=60.0) as runner:
+        try:
+            runner.run("ankle2d", EXPERT, repeats=3, seed=0)  # all three started, idle
+            pool = runner._get_pool()
+            idle = pool.pids[2]  # repeats go to the processes in order: the third takes none of two
+            killed: list[float] = []
+
+            def kill() -> None:
+                os.kill(idle, signal.SIGKILL)  # a process this test started
+                killed.append(time.monotonic())
+
+            killer = threading.Timer(1.0, kill)  # the walks take 3–8 s
+            killer.start()
+            out = runner.run(long, EXPERT, repeats=2, seed=1)
+            ended = time.monotonic()
+            killer.join()
+            assert killed and killed[0] < ended  # it died during the trial
+            assert out["repeats"] == 2 and runner._get_pool() is pool  # the trial ran; the pool not restarted
+            assert not pid_alive(idle) or _waitable(idle)
+        finally:
+            runner._terminate()
