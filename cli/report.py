@@ -41,5 +41,8 @@ def run(args: argparse.Namespace) -> int:
     except (RunError, StudyError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except OSError as err:  # a folder the user may read but not write (another's run, a read-only copy)
+        print(f"error: cannot write the report into {args.dir}: {err}", file=sys.stderr)
+        return 2
     print(f"report: {path}")
     return 0

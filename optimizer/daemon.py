@@ -696,7 +696,9 @@ class OptimizerDaemon:
         result = self.result(snap)
         if self.out_dir is not None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            (self.out_dir / "result.json").write_text(json.dumps(result, indent=2) + "\n")
+            tmp = self.out_dir / "result.json.tmp"  # a report read meanwhile never sees half a file
+            tmp.write_text(json.dumps(result, indent=2) + "\n")
+            tmp.replace(self.out_dir / "result.json")
         if self.on_progress:
             self.on_progress(snap)
         return result

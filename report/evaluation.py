@@ -89,14 +89,22 @@ def _reusable(path: Path, scenario_name: str, param_sets: dict[str, dict], walks
         return None
     try:
         old = json.loads(path.read_text())
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, UnicodeDecodeError):
         return None
-    if old.get("scenario") != scenario_name or old.get("walks") != walks:
+    # anything but the shape this module writes (a damaged or hand-edited file) is walked again, not trusted
+    if not isinstance(old, dict) or old.get("scenario") != scenario_name or old.get("walks") != walks:
         return None
+    sets = old.get("sets")
     for name, params in param_sets.items():
-        got = old.get("sets", {}).get(name, {}).get("params")
-        if got is None or set(got) != set(params) or any(abs(got[k] - params[k]) > 1e-12 for k in params):
+        got = sets.get(name) if isinstance(sets, dict) else None
+        got = got.get("params") if isinstance(got, dict) else None
+        if not isinstance(got, dict) or set(got) != set(params) or any(
+                not isinstance(got[k], (int, float)) or not abs(got[k] - params[k]) <= 1e-12 for k in params):
             return None
+        if not isinstance(sets[name].get("summary"), dict) or not isinstance(sets[name].get("walks"), list):
+            return None
+    if not isinstance(old.get("improvement"), dict):
+        return None
     return old
 
 
@@ -108,7 +116,7 @@ def evaluate_sets(run_dir: Path, scenario, param_sets: dict[str, dict[str, float
     path = run_dir / "evaluation.json"
     if walks < 1:
         raise ValueError(f"--walks must be ≥ 1, got {walks}")
-    have_traces = (run_dir / "evaluation_traces.npz").is_file()
+    have_traces = _read_traces(run_dir / "evaluation_traces.npz") is not None
     old = None if force or not have_traces else _reusable(path, scenario.name, param_sets, walks)
     if old is not None:
         return old
@@ -134,21 +142,32 @@ def evaluate_sets(run_dir: Path, scenario, param_sets: dict[str, dict[str, float
     evaluation = {"scenario": scenario.name, "walks": walks, "seeds": seeds, "gap": "default",
                   "evaluator": "simreal.workers.robot.direct.evaluate_direct", "plane": scenario.plane,
                   "sets": sets, "improvement": improvements(sets)}
-    np.savez_compressed(run_dir / "evaluation_traces.npz", **traces)
+    tmp_npz = run_dir / "evaluation_traces.npz.tmp"
+    with open(tmp_npz, "wb") as f:  # a file object: np.savez would append ".npz" to the temporary's name
+        np.savez_compressed(f, **traces)
+    tmp_npz.replace(run_dir / "evaluation_traces.npz")  # as evaluation.json: never half a file
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(evaluation, indent=1) + "\n")
     tmp.replace(path)  # a crash never leaves half a file that a later report would trust
     return evaluation
 
 
-def load_traces(run_dir: Path) -> dict[str, dict[int, dict[str, np.ndarray]]]:
-    """{set: {walk: {key: array}}} from DIR/evaluation_traces.npz (empty when absent)."""
-    path = run_dir / "evaluation_traces.npz"
-    out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+def _read_traces(path: Path) -> dict[str, dict[int, dict[str, np.ndarray]]] | None:
+    """{set: {walk: {key: array}}} from an evaluation_traces.npz; None when it is absent or unreadable (cut
+    short: written before this module wrote it atomically, or damaged), which the walks then make again."""
     if not path.is_file():
-        return out
-    with np.load(path) as data:
-        for key in data.files:
-            name, walk, field = key.split("/")
-            out.setdefault(name, {}).setdefault(int(walk), {})[field] = data[key].astype(float)
+        return None
+    out: dict[str, dict[int, dict[str, np.ndarray]]] = {}
+    try:
+        with open(path, "rb") as f, np.load(f) as data:  # our file object: np.load leaks its own on a bad zip
+            for key in data.files:
+                name, walk, field = key.split("/")
+                out.setdefault(name, {}).setdefault(int(walk), {})[field] = data[key].astype(float)
+    except Exception:  # zipfile.BadZipFile, EOFError, ValueError (a key of another shape), OSError
+        return None
     return out
+
+
+def load_traces(run_dir: Path) -> dict[str, dict[int, dict[str, np.ndarray]]]:
+    """{set: {walk: {key: array}}} from DIR/evaluation_traces.npz (empty when absent or unreadable)."""
+    return _read_traces(run_dir / "evaluation_traces.npz") or {}

@@ -30,14 +30,19 @@ def entropy_series(decisions: list[dict], min_real_trials: int = 0) -> dict[str,
     sim slot while the robot walked, were not a choice between the fidelities and carry no filtered value.
     `floor_at`: the decision that asked the real trial number `min_real_trials`, before whose result the
     criterion may not stop (None without a floor, or when the run asked fewer)."""
-    raw = np.array([d.get("stop_value", d["delta_h"]) for d in decisions], float)
-    filt = np.array([np.nan if d.get("filtered") is None else d["filtered"] for d in decisions], float)
+    raw = np.array([_value(d.get("stop_value", d["delta_h"])) for d in decisions], float)
+    filt = np.array([_value(d.get("filtered")) for d in decisions], float)
     ran = np.array([d["fidelity"] for d in decisions])
     real_at = np.flatnonzero(ran == "real")
     floor_at = int(real_at[min_real_trials - 1]) + 1 if 0 < min_real_trials <= len(real_at) else None
     return {"it": np.arange(1, len(decisions) + 1), "raw": raw, "filtered": filt, "ran": ran,
             "choice": np.array([d.get("choice", d["fidelity"]) for d in decisions]),
             "free": np.array([bool(d.get("free", True)) for d in decisions]), "floor_at": floor_at}
+
+
+def _value(v: object) -> float:
+    """A recorded E[ΔH] as a float; nan when there is none or it is no number (a damaged meta)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else np.nan
 
 
 def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
@@ -48,6 +53,10 @@ def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
     term = run.study.termination
     s = entropy_series(decisions, term.min_real_trials)
     it, raw, filt, ran, choice, free = s["it"], s["raw"], s["filtered"], s["ran"], s["choice"], s["free"]
+    # NaN or ±inf in a decision's record: no point to draw (a line to −inf on the log axis, a scale set by inf);
+    # left out of every curve and counted on the plot, so that it does not pass for the whole run
+    unplotted = int((~np.isfinite(raw) | np.isinf(filt)).sum())
+    free_all, free = free, free & np.isfinite(raw)
     fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(it[free], raw[free], color="0.6", lw=1, label="E[ΔH] of the chosen point (raw)")
     for f, color in (("sim", SIM_COLOR), ("real", REAL_COLOR)):
@@ -57,10 +66,11 @@ def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
     if walked.any():
         ax.scatter(it[walked], raw[walked], s=18, facecolors="none", edgecolors=SIM_COLOR, zorder=3,
                    label="sim chosen, sim budget spent: the robot walked")
-    if (~free).any():
-        ax.scatter(it[~free], raw[~free], s=8, c="0.8", zorder=2,
+    forced = ~free_all & np.isfinite(raw)
+    if forced.any():
+        ax.scatter(it[forced], raw[forced], s=8, c="0.8", zorder=2,
                    label="sim asked to fill a slot (not seen by the criterion)")
-    seen = free & np.isfinite(filt)
+    seen = free_all & np.isfinite(filt)
     ax.plot(it[seen], filt[seen], color="k", lw=1.8, label=f"filtered (v = {term.velocity:g})")
     if term.threshold > 0:
         ax.axhline(term.threshold, color="tab:green", ls="--", lw=1, label=f"threshold {term.threshold:g}")
@@ -70,15 +80,18 @@ def entropy_figure(run: RunData, out_dir: Path) -> Path | None:
                    label=f"real trial {term.min_real_trials} asked (min_real_trials)")
     stop = run.result.get("stopped_by")
     if stop:
-        last = filt[seen][-1] if seen.any() else raw[-1]
-        ax.plot([it[seen][-1] if seen.any() else it[-1]], [last], "o", ms=10, mfc="none",
-                mec="tab:orange", mew=2, label=f"stop: {stop}")
-    positive = raw[raw > 0]
+        y, at = (filt, seen) if seen.any() else (raw, np.isfinite(raw))
+        if at.any():
+            ax.plot([it[at][-1]], [y[at][-1]], "o", ms=10, mfc="none", mec="tab:orange", mew=2, label=f"stop: {stop}")
+    positive = raw[np.isfinite(raw) & (raw > 0)]
     if len(positive) and positive.max() / max(positive.min(), 1e-300) > 50:
         ax.set_yscale("log")
     ax.set_xlabel("decision")
     ax.set_ylabel("relative entropy E[ΔH]")
     ax.set_title(f"{run.study.name}: entropy criterion")
+    if unplotted:
+        ax.text(0.01, 0.98, f"{unplotted} of {len(it)} decisions without a finite E[ΔH]: not drawn",
+                transform=ax.transAxes, va="top", fontsize=8, color="tab:red")
     fig.legend(*ax.get_legend_handles_labels(), fontsize=7, loc="upper right")  # beside the curves
     return save_figure(fig, out_dir / "entropy.png", rect=(0, 0, 0.69, 1))
 

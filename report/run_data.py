@@ -28,11 +28,16 @@ class RunError(ValueError):
     """A folder that is not a readable run; the message says what is missing."""
 
 
-NO_COST = "done without a finite cost"  # the counts' name for a done trial the report cannot tell
+NO_COST = "done without a finite cost or gains"  # the counts' name for a done trial the report cannot tell
 
 
 def _finite(cost: float | None) -> bool:
     return cost is not None and math.isfinite(cost)
+
+
+def _tellable(trial: TrialRow) -> bool:
+    """A finite cost at finite gains: what the optimizer can be told (it refuses anything else)."""
+    return _finite(trial.cost) and all(math.isfinite(v) for v in trial.params.values())
 
 
 @dataclass(frozen=True)
@@ -41,7 +46,7 @@ class TrialRow:
 
     trial_id: str
     fidelity: str
-    params: dict[str, float]
+    params: dict[str, float]  # nan where the ledger holds no number (a damaged row)
     state: str
     cost: float | None
     costs: list[float]
@@ -74,15 +79,15 @@ class RunData:
 
     @property
     def done(self) -> list[TrialRow]:
-        """Done trials in the order the daemon told them (finish order); those without a finite cost (a
-        damaged ledger: the broker records none such) are not told: `no_cost`."""
-        return sorted((t for t in self.trials if t.state == "done" and _finite(t.cost)),
+        """Done trials in the order the daemon told them (finish order); those without a finite cost or
+        gains (a damaged ledger: the broker records none such) are not told: `no_cost`."""
+        return sorted((t for t in self.trials if t.state == "done" and _tellable(t)),
                       key=lambda t: (t.finish_seq, t.finished or 0.0))
 
     @property
     def no_cost(self) -> list[TrialRow]:
-        """Trials in state done whose cost is missing or not finite: left out of every model and count."""
-        return [t for t in self.trials if t.state == "done" and not _finite(t.cost)]
+        """Trials in state done whose cost or gains are missing or not finite: left out of every model and count."""
+        return [t for t in self.trials if t.state == "done" and not _tellable(t)]
 
     def x(self, trial: TrialRow) -> np.ndarray:
         return np.array([float(trial.params[n]) for n in self.names])
@@ -92,7 +97,7 @@ class RunData:
         out: dict[str, dict[str, int]] = {"sim": {}, "real": {}}
         for t in self.trials:
             per = out.setdefault(t.fidelity, {})
-            state = t.state if t.state != "done" or _finite(t.cost) else NO_COST
+            state = t.state if t.state != "done" or _tellable(t) else NO_COST
             per[state] = per.get(state, 0) + 1
         return out
 
@@ -119,9 +124,16 @@ def _cost(value: Any) -> float | None:
         return None
 
 
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except OSError as exc:  # no permission, a folder by that name: not a write error of the report
+        raise RunError(f"cannot read {path}: {exc}") from None
+
+
 def _json_object(path: Path) -> dict[str, Any]:
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(_read(path))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise RunError(f"{path} is not valid JSON: {exc}") from None
     if not isinstance(data, dict):
@@ -129,15 +141,55 @@ def _json_object(path: Path) -> dict[str, Any]:
     return data
 
 
+def _number(value: Any) -> bool:
+    """A finite JSON number (not a bool: json gives true/false as bool, a subclass of int)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _check_result(result: dict[str, Any], path: Path, study: Study) -> None:
+    """RunError naming the first field of result.json that the report would misread: the report takes its stop,
+    recommendation and refusals as they are, so a garbled or hand-edited file, or one of another study, must
+    not end in a traceback or in a table of wrong numbers."""
+    def bad(what: str) -> RunError:
+        return RunError(f"{path}: {what} (a damaged result.json; moved aside, the report recommends from the ledger)")
+
+    if "study" in result and result["study"] != study.name:
+        raise bad(f"written for study {result['study']!r}, not for {study.name!r} of study.toml")
+    told = result.get("iterations")
+    if told is not None and (isinstance(told, bool) or not isinstance(told, int) or told < 0):
+        raise bad(f"iterations {told!r} is not a count")
+    if not isinstance(result.get("stopped_by", ""), (str, type(None))):
+        raise bad(f"stopped_by {result['stopped_by']!r} is not a reason")
+    if not isinstance(result.get("refused_by_check", []), (list, type(None))):
+        raise bad(f"refused_by_check {result['refused_by_check']!r} is not a list")
+    seed = result.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):
+        raise bad(f"seed {seed!r} is not an integer")
+    rec = result.get("recommendation")
+    if rec is None:
+        return
+    params = rec.get("params") if isinstance(rec, dict) else None
+    if not isinstance(params, dict):
+        raise bad("recommendation has no params")
+    missing = [n for n in study.param_names if not _number(params.get(n))]
+    if missing:
+        raise bad(f"recommendation has no finite value for {', '.join(missing)}")
+    for key in ("predicted_cost", "predicted_std"):
+        if not _number(rec.get(key)):
+            raise bad(f"recommendation's {key} {rec.get(key)!r} is not a finite number")
+
+
 def _trial_row(trial: Any) -> TrialRow:
     attempts = getattr(trial, "attempts", None) or []
     return TrialRow(
-        trial_id=trial.trial_id, fidelity=trial.fidelity, params={k: float(v) for k, v in trial.params.items()},
-        state=trial.state, cost=_cost(trial.cost), costs=list(trial.costs or []),
-        fell=bool(trial.fell), components=dict(trial.components or {}), created=float(trial.created),
+        trial_id=trial.trial_id, fidelity=trial.fidelity,
+        params={k: math.nan if _cost(v) is None else _cost(v)
+                for k, v in (trial.params if isinstance(trial.params, dict) else {}).items()},
+        state=trial.state, cost=_cost(trial.cost), costs=list(trial.costs or []), fell=bool(trial.fell),
+        components=dict(trial.components) if isinstance(trial.components, dict) else {}, created=float(trial.created),
         finished=trial.finished, finish_seq=int(trial.finish_seq or 0),
         workers=[str(a.get("worker")) for a in attempts if isinstance(a, dict)],
-        meta=dict(getattr(trial, "meta", None) or {}))
+        meta=dict(trial.meta) if isinstance(getattr(trial, "meta", None), dict) else {})
 
 
 def load_run(run_dir: Path | str) -> RunData:
@@ -152,19 +204,35 @@ def load_run(run_dir: Path | str) -> RunData:
         raise RunError(f"{run_dir} holds no study.toml: not a run folder of `simreal run`")
     if not ledger_path.is_file():
         raise RunError(f"{run_dir} holds no ledger.sqlite: the run has not started")
-    study = parse_study(study_path.read_text(), str(study_path))
     try:
-        _, trials = read_ledger(str(ledger_path))
-    except Exception as exc:  # sqlite3.DatabaseError and friends: say which file
-        raise RunError(f"cannot read the ledger {ledger_path}: {exc}") from None
-    rows = [_trial_row(t) for t in trials if t.study == study.name]
+        study = parse_study(_read(study_path), str(study_path))
+    except UnicodeDecodeError as exc:  # binary garbage, not a TOML file
+        raise RunError(f"{study_path} is not a text file: {exc}") from None
+    # result.json before the ledger: a live run's daemon may tell more trials and write result.json between the
+    # two reads, and a ledger read first would then look older than result.json (a copy without its -wal file)
     result: dict[str, Any] = {}
     result_path, run_path = run_dir / "result.json", run_dir / "run.json"
     if result_path.is_file():
         result = _json_object(result_path)
+        _check_result(result, result_path, study)
     options = _json_object(run_path) if run_path.is_file() else {}
     seed = options.get("seed", result.get("seed", 0))
-    run = RunData(run_dir=run_dir, study=study, trials=rows, seed=int(seed) if isinstance(seed, int) else 0)
+    if isinstance(seed, bool) or not isinstance(seed, int):  # another seed would rebuild another posterior
+        raise RunError(f"{run_path}: seed {seed!r} is not an integer")
+    try:
+        studies, trials = read_ledger(str(ledger_path))
+    except Exception as exc:  # sqlite3.DatabaseError and friends: say which file
+        raise RunError(f"cannot read the ledger {ledger_path}: {exc}") from None
+    rows = [_trial_row(t) for t in trials if t.study == study.name]
+    others = sorted({t.study for t in trials} | set(studies))
+    if not rows and others and study.name not in others:  # not "no trial yet": another study's ledger
+        raise RunError(f"{ledger_path} holds no study {study.name!r} (it holds {', '.join(map(repr, others))}): "
+                       f"{study_path} is not the study this ledger ran")
+    missing = sorted({n for t in rows for n in study.param_names if n not in t.params})
+    if missing:  # the same name, other parameters: the posterior would be built over the wrong space
+        raise RunError(f"{ledger_path}: trials of study {study.name!r} have no value for {', '.join(missing)}: "
+                       f"{study_path} is not the study this ledger ran (its parameters changed)")
+    run = RunData(run_dir=run_dir, study=study, trials=rows, seed=seed)
     told, n_done = result.get("iterations"), len(run.done) + len(run.no_cost)
     if isinstance(told, int) and told > n_done:
         # The daemon tells each done trial once and done is final: a ledger with fewer is older than result.json,

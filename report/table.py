@@ -3,6 +3,7 @@ evaluation walks; `markdown` renders them. Counts come from the ledger itself, n
 the table of a stopped run (no result yet) is still right."""
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from simreal.report.run_data import RunData
@@ -24,7 +25,7 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
     for fid in ("sim", "real"):
         rows.append((f"falls in {fid} trials", str(falls.get(fid, 0))))
     if run.no_cost:  # a damaged ledger: named, so that the counts above add up with the ledger's
-        rows.append(("done trials without a finite cost (not told)",
+        rows.append(("done trials without a finite cost or gains (not told)",
                      f"{len(run.no_cost)}: " + ", ".join(t.trial_id for t in run.no_cost)))
     refused = run.result.get("refused_by_check")
     if refused is not None:  # kept by the daemon only (result.json), as the robot never walked them
@@ -50,16 +51,30 @@ def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple
 
 def real_timing(run: RunData) -> str | None:
     """Late cycles of the real trials (the robot worker records them per trial): their total, the worst
-    trial, and how many trials had any. None when no real trial recorded its timing (a function task)."""
-    rows = [t.components for t in run.done if t.fidelity == "real" and "cycles" in t.components]
-    if not rows:
+    trial, and how many trials had any; trials whose counts are no finite numbers are named apart. None when
+    no real trial recorded its timing (a function task)."""
+    timed = [t for t in run.done if t.fidelity == "real" and "cycles" in t.components]
+    if not timed:
         return None
-    late = [r.get("late_cycles", 0.0) for r in rows]
-    cycles = sum(r["cycles"] for r in rows)
+    # A count that is no finite number (NaN, inf, text: a damaged row) would turn every sum into nan or pick
+    # the wrong worst trial: such trials are left out of the figures and named.
+    readable = [_count(t.components["cycles"]) and _count(t.components.get("late_cycles", 0.0)) for t in timed]
+    rows = [t.components for t, ok in zip(timed, readable) if ok]
+    unread = [t.trial_id for t, ok in zip(timed, readable) if not ok]
+    left_out = f"{len(unread)} trials without finite counts left out: {', '.join(unread)}" if unread else ""
+    if not rows:
+        return f"— ({left_out})"
+    late = [float(r.get("late_cycles", 0.0)) for r in rows]
+    cycles = sum(float(r["cycles"]) for r in rows)
     worst = max(range(len(rows)), key=lambda i: late[i])
     return (f"{sum(late):.0f} of {cycles:.0f} ({100 * sum(late) / max(cycles, 1):.2f} %); "
             f"{sum(v > 0 for v in late)} of {len(rows)} trials had any, the worst "
-            f"{late[worst]:.0f} of {rows[worst]['cycles']:.0f}")
+            f"{late[worst]:.0f} of {float(rows[worst]['cycles']):.0f}" + (f"; {left_out}" if left_out else ""))
+
+
+def _count(value: Any) -> bool:
+    """A recorded cycle count: a finite number ≥ 0 (json gives bools as ints: not those)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
 
 
 def _ms(block: dict[str, float]) -> str:

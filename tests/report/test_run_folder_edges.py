@@ -108,7 +108,7 @@ def test_done_trials_without_a_finite_cost_are_named_not_a_traceback(tmp_path: P
     assert rows["iterations (results told)"] == "10"
     assert rows["sim trials done"].split()[0] == "10"  # the told ones; the two others named apart
     assert "2" in rows["sim trials done"].split(" ", 1)[1]
-    assert all(i in rows["done trials without a finite cost (not told)"] for i in ids)
+    assert all(i in rows["done trials without a finite cost or gains (not told)"] for i in ids)
 
 
 def test_a_recommendation_outside_the_safe_set_is_flagged(tmp_path: Path, capsys) -> None:
