@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import fcntl
 import logging
+import math
 import os
 import sqlite3
 import sys
@@ -32,10 +33,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if not isinstance(logging.getLevelName(args.log_level.upper()), int):
+        print(f"error: --log-level {args.log_level}: not a level (DEBUG, INFO, WARNING, ERROR)", file=sys.stderr)
+        return 2
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
-    if args.lease <= 0 or args.max_attempts < 1:
-        print("error: --lease must be > 0 and --max-attempts >= 1", file=sys.stderr)
+    # not `args.lease <= 0` alone: NaN passes it, and a NaN or infinite lease never expires
+    if not (math.isfinite(args.lease) and args.lease > 0) or args.max_attempts < 1:
+        print("error: --lease must be a finite number > 0 and --max-attempts >= 1", file=sys.stderr)
+        return 2
+    # SQLite takes "" for a temporary database and ":memory:" for one in memory: a broker on either
+    # would run and keep nothing (`--ledger "$UNSET"`).
+    if args.ledger.strip() in ("", ":memory:"):
+        print(f"error: --ledger {args.ledger!r} is not a file path", file=sys.stderr)
+        return 2
+    if os.path.isdir(args.ledger):
+        print(f"error: --ledger {args.ledger} is a folder, not a ledger file", file=sys.stderr)
         return 2
     try:
         config = broker_config(args.listen, args.connect, args.zenoh_config)
@@ -47,8 +60,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: the ledger's folder {ledger_dir} does not exist", file=sys.stderr)
         return 2
     # One broker per ledger: a second writer would hand the same trials out twice. The OS releases
-    # the lock when the holder dies, even by SIGKILL.
-    lock = open(args.ledger + ".lock", "a+")
+    # the lock when the holder dies, even by SIGKILL. The lock is named after the real path, so that the
+    # ledger reached through a symlink is the same ledger.
+    lock_path = os.path.realpath(args.ledger) + ".lock"
+    try:
+        lock = open(lock_path, "a+")
+    except OSError as exc:
+        print(f"error: ledger {args.ledger}: cannot create its lock file {lock_path}: {exc.strerror}",
+              file=sys.stderr)
+        return 2
     try:
         fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:

@@ -16,10 +16,13 @@ Contract:
 Tables: studies(name, spec, created); trials(seq, trial_id, study, fidelity, params, repeats, seed,
 priority, state, attempts, cost, costs, fell, components, reasons, created, finished, finish_seq,
 duration, meta) with JSON text for the structured columns; events(seq, time, trial_id, kind, detail).
+`PRAGMA user_version` holds the schema version. Opening checks the file first (`_check`: SQLite's
+quick_check, that it is a ledger, not a newer one) and writes nothing to one it refuses.
 """
 from __future__ import annotations
 
 import json
+import logging
 import os
 import sqlite3
 import threading
@@ -49,6 +52,28 @@ _UPSERT = (f"INSERT INTO trials ({', '.join(_COLUMNS)}) VALUES ({', '.join('?' *
 
 
 CHECKPOINT_S = 0.5
+# PRAGMA user_version of a ledger: the schema with `meta`; 0 on ledgers written before it was kept.
+SCHEMA_VERSION = 2
+_TABLES = {"studies", "trials", "events"}
+log = logging.getLogger("simreal.broker.ledger")
+
+
+def _check(db: sqlite3.Connection) -> None:
+    """Refuse a file the broker must not write to, before anything is written: a database SQLite finds
+    corrupt (a broker would start and fail or lose writes later), another program's database, or a ledger
+    of a newer simreal. A file that is not SQLite at all raises "file is not a database" here."""
+    problems = [row[0] for row in db.execute("PRAGMA quick_check(5)")]
+    if problems != ["ok"]:
+        raise sqlite3.DatabaseError(f"the file is corrupt ({'; '.join(problems)}); it was left as it is")
+    tables = {row[0] for row in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    tables.discard("sqlite_sequence")
+    if tables and not tables & _TABLES:
+        raise sqlite3.DatabaseError(f"not a simreal ledger (its tables: {', '.join(sorted(tables))}); "
+                                    f"it was left as it is")
+    version = db.execute("PRAGMA user_version").fetchone()[0]
+    if version > SCHEMA_VERSION:
+        raise sqlite3.DatabaseError(f"written by a newer simreal (ledger schema {version}, this one knows "
+                                    f"{SCHEMA_VERSION}); it was left as it is")
 
 
 def _migrate(db: sqlite3.Connection) -> None:
@@ -56,6 +81,9 @@ def _migrate(db: sqlite3.Connection) -> None:
     columns = {row[1] for row in db.execute("PRAGMA table_info(trials)")}
     if "meta" not in columns:
         db.execute("ALTER TABLE trials ADD COLUMN meta TEXT")
+    # Also the start's write probe: a ledger that exists but cannot be written (a read-only file) would
+    # otherwise let the broker start and refuse every request.
+    db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
 
 
 def _load(db: sqlite3.Connection) -> tuple[dict[str, dict], list[Trial]]:
@@ -94,6 +122,11 @@ class Ledger:
     def __init__(self, path: str, sync: str = "normal") -> None:
         self.path = path
         self._db = sqlite3.connect(path, check_same_thread=False, isolation_level=None)
+        try:
+            _check(self._db)
+        except BaseException:
+            self._db.close()
+            raise
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute(f"PRAGMA synchronous={'FULL' if sync == 'full' else 'NORMAL'}")
         self._db.execute("PRAGMA foreign_keys=ON")
@@ -106,9 +139,21 @@ class Ledger:
 
     def _checkpoint_loop(self) -> None:
         db = sqlite3.connect(self.path, isolation_level=None)
+        failing = False
         try:
             while not self._closing.wait(CHECKPOINT_S):
-                db.execute("PRAGMA wal_checkpoint(PASSIVE)")
+                # A checkpoint that fails (the disk full) must not end this thread: with autocheckpoint off,
+                # the WAL would then grow for the rest of the run. Logged once per spell of failures.
+                try:
+                    db.execute("PRAGMA wal_checkpoint(PASSIVE)")
+                except sqlite3.Error as exc:
+                    if not failing:
+                        log.warning("WAL checkpoint failed (retried every %g s): %s", CHECKPOINT_S, exc)
+                    failing = True
+                    continue
+                if failing:
+                    log.info("WAL checkpoints work again")
+                failing = False
         finally:
             db.close()
 
