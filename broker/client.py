@@ -88,7 +88,7 @@ class Client:
 
     def finished(self, study: str, after: int = 0, since: float | None = None,
                  wait: float = 0.0) -> list[TrialRecord]:
-        """One page (≤ 500) of the study's trials that finished after cursor `after` (a `finish_seq`)
+        """One page (≤ 500, ≤ 512 KiB) of the study's trials that finished after cursor `after` (a `finish_seq`)
         and after wall time `since`, oldest finish first; waits up to `wait` seconds for the first."""
         deadline = time.monotonic() + max(0.0, wait)
         while True:

@@ -2,10 +2,31 @@
 retry, abandon), as a base class of `Dispatch`: same state, same events-in, instructions-out rule."""
 from __future__ import annotations
 
+import json
 from typing import TYPE_CHECKING
 
 from simreal.broker.events import MAX_PAGE, Pending, Reply, Trial, error_reply
 from simreal.protocol.messages import FINISHED_STATES
+
+# A page's records as JSON, at most: a reply must stay under the protocol's 1 MiB (MAX_PAYLOAD), and a record's
+# meta alone may hold 64 KiB, so 200 such records would not fit. At least one record goes out per page.
+PAGE_BYTES = 512 * 1024
+
+
+def _page(trials: list[Trial]) -> tuple[list[Trial], list[dict]]:
+    """The first of `trials` whose records fit in PAGE_BYTES (at least one), and those records."""
+    page: list[Trial] = []
+    records: list[dict] = []
+    size = 0
+    for trial in trials:
+        record = trial.record()
+        size += len(json.dumps(record, default=str))
+        if records and size > PAGE_BYTES:
+            break
+        page.append(trial)
+        records.append(record)
+    return page, records
+
 
 if TYPE_CHECKING:
     from simreal.broker.dispatch import Dispatch
@@ -39,9 +60,9 @@ class OperatorOps:
         # a cursor on the submission order, not an offset: a trial that changes state between two pages
         # would shift an offset's window and be skipped or listed twice
         chosen = [t for t in pool if t.seq > body["after"] and (body["state"] is None or t.state == body["state"])]
-        page = chosen[:body["limit"]]
-        self._emit(Reply(handle, {"ok": True, "records": [t.record() for t in page],
-                                  "more": len(chosen) > len(page), "next": page[-1].seq if page else body["after"]}))
+        page, records = _page(chosen[:body["limit"]])
+        self._emit(Reply(handle, {"ok": True, "records": records, "more": len(chosen) > len(page),
+                                  "next": page[-1].seq if page else body["after"]}))
 
     def _op_finished(self: "Dispatch", body: dict, handle: int, now: float) -> None:
         if body["study"] not in self.studies:
@@ -52,8 +73,8 @@ class OperatorOps:
                         if t.state in FINISHED_STATES and t.finish_seq > body["after"]
                         and (since is None or t.finished > since)), key=lambda t: t.finish_seq)
         if found or body["wait"] <= 0:
-            page = [t.record() for t in found[:MAX_PAGE]]
-            self._emit(Reply(handle, {"ok": True, "records": page, "more": len(found) > MAX_PAGE}))
+            page, records = _page(found[:MAX_PAGE])
+            self._emit(Reply(handle, {"ok": True, "records": records, "more": len(found) > len(page)}))
         else:
             self._study_waits.setdefault(body["study"], []).append(
                 Pending(handle, now + body["wait"], study=body["study"], after=body["after"], since=since))

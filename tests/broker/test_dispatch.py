@@ -442,3 +442,26 @@ def test_trials_pages_by_a_cursor_so_a_state_change_between_pages_skips_nothing(
     assert [r["trial_id"] for r in last["records"]] == ["t5"] and not last["more"]
     _, empty = h.req("trials", study="s", after=last["next"])
     assert empty["records"] == [] and not empty["more"] and empty["next"] == last["next"]
+
+
+def test_pages_of_large_records_stay_under_the_payload_limit_and_the_cursor_loses_none(h):
+    # Before, a page was capped by count alone: 200 records with a 60 KiB meta each made a 12 MiB reply,
+    # refused as too large, and neither the CLI nor the daemon could ask for a smaller page.
+    from simreal.protocol.messages import MAX_PAYLOAD, encode
+
+    for k in range(30):
+        h.req("submit", study="s", fidelity="sim", params={"x1": 0.5}, trial_id=f"t{k}", meta={"blob": "x" * 60_000})
+    seen, after = [], 0
+    while True:
+        _, page = h.req("trials", study="s", after=after, limit=200)
+        assert len(encode({"v": 1, **page})) < MAX_PAYLOAD and page["records"]
+        seen += [r["trial_id"] for r in page["records"]]
+        if not page["more"]:
+            break
+        after = page["next"]
+    assert seen == [f"t{k}" for k in range(30)]
+    for k in range(30):
+        h.pull("w")
+        h.result("w", f"t{k}", 1)
+    _, done = h.req("finished", study="s")
+    assert len(encode({"v": 1, **done})) < MAX_PAYLOAD and done["more"] and 0 < len(done["records"]) < 30
