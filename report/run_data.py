@@ -141,7 +141,7 @@ def _json_object(path: Path) -> dict[str, Any]:
     return data
 
 
-def _number(value: Any) -> bool:
+def finite_number(value: Any) -> bool:
     """A finite JSON number (not a bool: json gives true/false as bool, a subclass of int)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -171,11 +171,11 @@ def _check_result(result: dict[str, Any], path: Path, study: Study) -> None:
     params = rec.get("params") if isinstance(rec, dict) else None
     if not isinstance(params, dict):
         raise bad("recommendation has no params")
-    missing = [n for n in study.param_names if not _number(params.get(n))]
+    missing = [n for n in study.param_names if not finite_number(params.get(n))]
     if missing:
         raise bad(f"recommendation has no finite value for {', '.join(missing)}")
     for key in ("predicted_cost", "predicted_std"):
-        if not _number(rec.get(key)):
+        if not finite_number(rec.get(key)):
             raise bad(f"recommendation's {key} {rec.get(key)!r} is not a finite number")
 
 
@@ -183,7 +183,7 @@ def _trial_row(trial: Any) -> TrialRow:
     attempts = getattr(trial, "attempts", None) or []
     return TrialRow(
         trial_id=trial.trial_id, fidelity=trial.fidelity,
-        params={k: math.nan if _cost(v) is None else _cost(v)
+        params={k: math.nan if (c := _cost(v)) is None else c
                 for k, v in (trial.params if isinstance(trial.params, dict) else {}).items()},
         state=trial.state, cost=_cost(trial.cost), costs=list(trial.costs or []), fell=bool(trial.fell),
         components=dict(trial.components) if isinstance(trial.components, dict) else {}, created=float(trial.created),

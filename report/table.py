@@ -3,10 +3,9 @@ evaluation walks; `markdown` renders them. Counts come from the ledger itself, n
 the table of a stopped run (no result yet) is still right."""
 from __future__ import annotations
 
-import math
 from typing import Any
 
-from simreal.report.run_data import RunData
+from simreal.report.run_data import RunData, finite_number
 
 
 def run_table(run: RunData, recommendation: dict[str, Any] | None) -> list[tuple[str, str]]:
@@ -73,8 +72,8 @@ def real_timing(run: RunData) -> str | None:
 
 
 def _count(value: Any) -> bool:
-    """A recorded cycle count: a finite number ≥ 0 (json gives bools as ints: not those)."""
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+    """A recorded cycle count: a finite number ≥ 0."""
+    return finite_number(value) and value >= 0
 
 
 def _ms(block: dict[str, float]) -> str:

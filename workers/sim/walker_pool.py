@@ -22,7 +22,7 @@ class PoolProcessDied(RuntimeError):
     """A process died while it walked a repeat; that repeat's result will never come."""
 
 
-def exit_text(code: int) -> str:
+def _exit_text(code: int) -> str:
     """A process's exit code in words (negative: the signal that ended it)."""
     if code >= 0:
         return f"exit code {code}"
@@ -149,7 +149,7 @@ class WalkerPool:
     def _died(self, slot: _Slot) -> None:
         slot.process.join(1.0)
         code = slot.process.exitcode
-        how = exit_text(code) if code is not None else "its pipe closed"
+        how = _exit_text(code) if code is not None else "its pipe closed"
         raise PoolProcessDied(f"a simulation process died mid-trial ({how}), its repeat is lost; "
                               "the pool was restarted")
 
