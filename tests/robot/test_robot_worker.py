@@ -52,7 +52,7 @@ def test_real_trials_complete_and_a_huge_gain_falls_into_the_safe_state(robot_cl
         assert record.components["sim_seconds"] == pytest.approx(2.0, abs=0.02)
         # its timing is kept with it: every 10 ms cycle of the ramp, the settling and the 2 s walk
         timing = {k: record.components[k] for k in ("cycles", "late_cycles", "missing_imu", "link_retries",
-                                                    "link_timeouts")}
+                                                    "link_timeouts", "link_stale_replies")}
         assert 200 <= timing["cycles"] <= 400, timing
         assert 0 <= timing["late_cycles"] < timing["cycles"] and timing["missing_imu"] < 10, timing
 

@@ -10,6 +10,16 @@ decides). One cycle (REFERENCE.md §7):
 
 The transport is anything with pyserial's `write`, `read`, `reset_input_buffer`, `in_waiting`, `close`
 (a `serial.Serial`, or the in-process loopback used for faster-than-real-time evaluation).
+
+Late answers: a device that misses a transaction's timeout may still answer, after the next request has
+gone out, and its status would pass for the next answer (the same ID, the same length: protocol 1.0
+carries no sequence number). The line's baud rate bounds how soon a true answer can be complete: the
+request and the status packet itself must cross the wire first, 10 bits per byte. So after a transaction
+with a device missing, a packet complete sooner than that after the next request is a late answer and is
+dropped (`LinkStats.stale_replies`). The bound holds on a real bus and on the fake robot, which paces its
+answers at the wire's rate; the clock errs only towards taking a packet (it is read after the bytes have
+arrived). A late answer slower than the bound is not caught: at 1 Mbps the check covers ≈ 1 ms after
+the request, where a late answer most often lands; the rest is the 100 Hz cycle's watchdog's to judge.
 """
 from __future__ import annotations
 
@@ -41,6 +51,7 @@ class LinkStats:
     timeouts: int = 0
     retries: int = 0
     status_errors: int = 0
+    stale_replies: int = 0  # packets dropped as the late answer to an earlier request (module docstring)
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -73,7 +84,10 @@ class Cm730Driver:
         servo_ids: Sequence[int] = reg.servo_ids(),
         timeout: float = 0.01,
         retries: int = 2,
+        wire_baud: int | None = None,
     ) -> None:
+        """`wire_baud`: the line's rate, for the late-answer check (None: a transport that answers at
+        once, such as the in-process loopback; no check)."""
         self.port = transport
         self.map = cm_map
         self.servo_ids = tuple(servo_ids)
@@ -81,6 +95,10 @@ class Cm730Driver:
         self.retries = retries
         self.parser = p1.StreamParser()
         self.stats = LinkStats()
+        self.wire_baud = wire_baud
+        self._t_sent = 0.0  # when the last request went out, and its length: the late-answer bound
+        self._sent_len = 0
+        self._after_miss = False  # the last transaction ended with a device silent: it may answer late
         self._bulk_request = p1.bulk_read(
             [(reg.CM730_ID, cm_map.block_start, cm_map.block_length)]
             + [(i, reg.MX_PRESENT_POSITION, 2) for i in self.servo_ids]
@@ -88,7 +106,7 @@ class Cm730Driver:
 
     @classmethod
     def open(cls, port: str, baud: int = 1_000_000, **kwargs) -> "Cm730Driver":
-        return cls(open_serial(port, baud), **kwargs)
+        return cls(open_serial(port, baud), wire_baud=baud, **kwargs)
 
     @property
     def checksum_errors(self) -> int:
@@ -106,6 +124,8 @@ class Cm730Driver:
         try:
             self.port.reset_input_buffer()  # stale bytes of an earlier, timed-out answer
             self.parser.clear()
+            self._t_sent = time.monotonic()  # before the write: the bound errs towards taking a packet
+            self._sent_len = len(packet)
             self.port.write(packet)
         except Exception as exc:  # noqa: BLE001 - SerialException, OSError, termios.error: the port is gone
             raise LinkError(f"serial write failed: {exc}") from exc
@@ -117,6 +137,7 @@ class Cm730Driver:
         want = set(ids)
         got: dict[int, p1.Packet] = {}
         deadline = time.monotonic() + timeout
+        check_late = self._after_miss and bool(self.wire_baud)
         while want - got.keys():
             try:
                 waiting = self.port.in_waiting
@@ -124,16 +145,27 @@ class Cm730Driver:
             except Exception as exc:  # noqa: BLE001 - whatever the port raises, it is gone
                 raise LinkError(f"serial read failed: {exc}") from exc
             if data:
+                arrived = time.monotonic()
                 self.stats.bytes_received += len(data)
                 for packet in self.parser.feed(data):
-                    if packet.id in want:
-                        got[packet.id] = packet
+                    if packet.id not in want:
+                        continue
+                    if check_late and arrived < self._earliest_answer(packet):
+                        self.stats.stale_replies += 1
+                        continue
+                    got[packet.id] = packet
                 continue
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 break
             self._wait_readable(min(remaining, 0.002))
+        self._after_miss = bool(want - got.keys())
         return got
+
+    def _earliest_answer(self, packet: p1.Packet) -> float:
+        """The soonest a true answer to the last request can be complete: request and status on the wire."""
+        wire_bytes = self._sent_len + len(packet.params) + 6  # FF FF ID LEN ERR params CHK
+        return self._t_sent + wire_bytes * 10 / self.wire_baud
 
     def _wait_readable(self, seconds: float) -> None:
         fileno = getattr(self.port, "fileno", None)

@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", choices=("pybullet", "simple"), default="pybullet",
                         help="physics: PyBullet with the gap (default) or a simple servo model (protocol tests)")
     parser.add_argument("--wire-baud", type=int, default=1_000_000,
-                        help="answer as late as the bytes take at this baud rate on the real bus (0: at once)")
+                        help="answer as late as the bytes take at this baud rate on the real bus (at most the "
+                             "robot worker's --baud: its late-answer check takes a sooner answer for a late one)")
     parser.add_argument("--no-realtime", action="store_true",
                         help="do not ask for SCHED_FIFO for the real-time loop")
     parser.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
@@ -30,8 +31,8 @@ def run(args: argparse.Namespace) -> int:
     from simreal.workers.robot.fake_robot import FakeRobotServer
     from simreal.workers.robot.gap import load_gap
 
-    if args.wire_baud < 0:
-        print("fake-robot: --wire-baud must be ≥ 0", file=sys.stderr)
+    if args.wire_baud <= 0:
+        print("fake-robot: --wire-baud must be > 0 (a bus answers no sooner than its bytes take)", file=sys.stderr)
         return 2
     try:
         gap = load_gap(args.gap)

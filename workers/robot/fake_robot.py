@@ -58,7 +58,7 @@ def make_link(link: str, target: str) -> None:
 class FakeRobotServer:
     def __init__(self, robot: EmulatedRobot, link: str, wire_baud: int = 1_000_000) -> None:
         self.robot = robot
-        self.wire_baud = wire_baud  # 0: answer at once; else as late as the bytes take on the real bus
+        self.wire_baud = wire_baud  # answer as late as the bytes take on the real bus (0: at once)
         self.link = link
         self.stats = ServerStats()
         self.stop = threading.Event()

@@ -93,7 +93,8 @@ def timing_fields(plant: SerialPlant) -> dict[str, int]:
     with every real trial so that a suspect cost can be told from a bad controller afterwards."""
     d = plant.driver.stats
     return {"cycles": plant.stats.cycles, "late_cycles": plant.stats.late_cycles,
-            "missing_imu": plant.stats.missing_imu, "link_retries": d.retries, "link_timeouts": d.timeouts}
+            "missing_imu": plant.stats.missing_imu, "link_retries": d.retries, "link_timeouts": d.timeouts,
+            "link_stale_replies": d.stale_replies}
 
 
 def run_real_trial(scenario, params: dict[str, float], port: str, baud: int = 1_000_000,
