@@ -105,3 +105,15 @@ def test_without_a_line_rate_nothing_is_dropped(bus):
         assert driver.stats.stale_replies == 0
     finally:
         driver.close()
+
+
+@pytest.mark.parametrize("rate", ["0", "-1"])
+def test_the_fake_robot_answers_no_sooner_than_a_bus_can(tmp_path, rate):
+    """An answer at once (the old `--wire-baud 0`) would be dropped as late after every missed cycle."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-m", "simreal.cli", "fake-robot", "--link", str(tmp_path / "tty"),
+                          "--wire-baud", rate], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "--wire-baud must be > 0" in out.stderr, out.stderr
+    assert not (tmp_path / "tty").exists()
