@@ -46,9 +46,12 @@ def _ints(text: str) -> list[int]:
 
 
 def _init_worker() -> None:
+    import signal
+
     from .threads import limit_blas_threads
 
     limit_blas_threads(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: no traceback from each process
 
 
 def _run_job(job: tuple[str, str, int, float]) -> dict[str, Any]:

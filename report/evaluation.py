@@ -17,12 +17,13 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy import stats
+
+from simreal.report.walk_pool import spawn_pool
 
 EVAL_SEED0 = 900_000  # evaluation seeds, apart from the seeds the run's trials used
 SETS = ("recommended", "expert", "zero")
@@ -123,7 +124,7 @@ def evaluate_sets(run_dir: Path, scenario, param_sets: dict[str, dict[str, float
     seeds = [EVAL_SEED0 + k for k in range(walks)]
     jobs_list = [(scenario, params, s) for params in param_sets.values() for s in seeds]
     if jobs > 1:
-        with mp.get_context("spawn").Pool(min(jobs, len(jobs_list))) as pool:  # spawn: PyBullet state
+        with spawn_pool(min(jobs, len(jobs_list))) as pool:
             results = pool.map(_walk, jobs_list, chunksize=1)
     else:
         results = [_walk(j) for j in jobs_list]

@@ -27,12 +27,13 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing as mp
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from simreal.report.walk_pool import spawn_pool
 
 EVAL_SEED0 = 700_000
 GRID_SEED0 = 500_000
@@ -91,7 +92,7 @@ def _walks_job(job: tuple) -> list[dict]:
 def _pool_map(fn, jobs: list, processes: int) -> list:
     if processes <= 1 or len(jobs) <= 1:
         return [fn(j) for j in jobs]
-    pool = mp.get_context("spawn").Pool(min(processes, len(jobs)))  # spawn: PyBullet state
+    pool = spawn_pool(min(processes, len(jobs)))
     try:
         out = pool.map(fn, jobs, chunksize=1)
         pool.close()
@@ -107,7 +108,7 @@ def _pool_each(fn, jobs: list, processes: int):
         for j in jobs:
             yield j, fn(j)
         return
-    pool = mp.get_context("spawn").Pool(min(processes, len(jobs)))
+    pool = spawn_pool(min(processes, len(jobs)))
     try:
         for i, result in pool.imap_unordered(_indexed, [(fn, i, j) for i, j in enumerate(jobs)]):
             yield jobs[i], result

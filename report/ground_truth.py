@@ -17,11 +17,12 @@ Nelder–Mead is deterministic, so an interrupted refinement resumes where it st
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from simreal.report.walk_pool import spawn_pool
 
 REFINE_SEED0 = 900_000  # disjoint from the grid (500 000 + 1000 i) and final-walk (700 000 + k) seeds
 INITIAL_STEP = 0.1  # of each range: the first simplex's size, the safe set's step
@@ -45,7 +46,7 @@ def refine_optimum(scenario_name: str, start: dict[str, float], walks_per_point:
         if old.get("key") == json.loads(json.dumps(key)):
             rows = old["evaluations"]
     done = {e["id"]: e["cost"] for e in rows}
-    pool = mp.get_context("spawn").Pool(max(1, jobs))  # spawn: PyBullet state; one pool for the whole search
+    pool = spawn_pool(max(1, jobs))  # one pool for the whole search
 
     def objective(u: np.ndarray) -> float:
         u = np.clip(u, 0.0, 1.0)
