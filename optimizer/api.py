@@ -131,6 +131,9 @@ class MultiFidelityEntropySearch:
                 raise ValueError(f"cost of {name!r} must be a finite number > 0, got {w!r}")
         if "real" not in costs:
             raise ValueError("costs must include 'real': p_min lives on the real cost")
+        # every ask seeds numpy with [seed, ...], which refuses a negative entry: say so here, not at that ask
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
         if hyperparameters not in HYPERPARAMETER_MODES:
             raise ValueError(f"hyperparameters must be one of {', '.join(HYPERPARAMETER_MODES)}, "
                              f"not {hyperparameters!r}")
@@ -190,7 +193,10 @@ class MultiFidelityEntropySearch:
         return np.clip((arr - lo) / (hi - lo), 0.0, 1.0)
 
     def _from_unit(self, u: np.ndarray) -> np.ndarray:
-        return self.bounds[:, 0] + np.asarray(u) * (self.bounds[:, 1] - self.bounds[:, 0])
+        """x = lo + u (hi − lo), clipped to [lo, hi]: at u = 1 the rounding of lo + (hi − lo) can exceed hi by
+        an ulp (lo = −4.8, hi = 3.1 gives 3.1000000000000005), which the broker refuses as out of bounds."""
+        lo, hi = self.bounds[:, 0], self.bounds[:, 1]
+        return np.clip(lo + np.asarray(u) * (hi - lo), lo, hi)
 
     def _check_fidelity(self, fidelity: Any) -> str:
         """A fidelity that may be asked: one with a cost."""
@@ -341,8 +347,12 @@ class MultiFidelityEntropySearch:
         """The safe starts S₀ that pass the fall gate. The gate applies to S₀ too, but S₀'s gains are
         declared to walk: a gate stricter than the prior p₀ (which asks for evidence that a point does not
         fall) must not shut them out before any evidence, only a fall probability that the evidence
-        raised above both."""
+        raised above both. A start that was refused or given up (`tell_refused`) is out like any other
+        candidate in its ball, until `forget_refusal`: else the first real ask, S₀ while S is only S₀, sends
+        the robot the very gains the operator abandoned, or the check refused, again and again."""
         seeds = self.safety.seeds
+        if len(seeds) and self.refused:
+            seeds = seeds[outside_balls(seeds, self._refused_unit(), self.safety.refused_radius)]
         if max_fall_probability is None or not len(seeds):
             return seeds
         p_seed = max(float(max_fall_probability), self._fall.prior_probability)

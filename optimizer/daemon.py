@@ -201,6 +201,7 @@ class OptimizerDaemon:
     _sim_failures: list[str] = field(init=False, default_factory=list)  # ids of sim trials failed since one was done
     _stood_down: str | None = field(init=False, default=None)  # why the robot stands down, if it does
     _given_up: set[str] = field(init=False, default_factory=set)  # real trials the operator abandoned
+    _robot_refused: set[str] = field(init=False, default_factory=set)  # real trials the robot worker refused
     _robot_declined: tuple | None = field(init=False, default=None)  # the state in which a sim won, no slot free
     _settings_recorded: bool = field(init=False, default=False)  # this process's settings are in a trial's meta
     settings_changes: list[str] = field(init=False, default_factory=list)  # since the ledger's last decision
@@ -392,16 +393,21 @@ class OptimizerDaemon:
                     "walks them)", record.trial_id, record.trial_id)
 
     def _take_back(self, record: Any, x: np.ndarray) -> None:
-        """An abandoned real trial the operator retried: its gains are no longer kept out."""
-        if record.trial_id in self._given_up:
-            self._given_up.discard(record.trial_id)
-            self.opt.forget_refusal(x)
+        """A real trial the operator abandoned, or the robot worker refused, that was retried: its gains are no
+        longer kept out (a rebuild from the ledger, where it is queued, running or done now, keeps nothing out
+        for it either)."""
+        for kept_out in (self._given_up, self._robot_refused):
+            if record.trial_id in kept_out:
+                kept_out.discard(record.trial_id)
+                self.opt.forget_refusal(x)
 
     def _robot_failed(self, record: Any) -> None:
         """A real trial failed. Refused by the robot worker before it moved: the safe set keeps the point
         out. Failed otherwise (a fault, the robot not upright): counted towards standing down."""
         if record.refused_by_worker:
-            self.opt.tell_refused(self._x(record.params))
+            if record.trial_id not in self._robot_refused:  # retried and refused again: one ball, as a rebuild
+                self.opt.tell_refused(self._x(record.params))
+                self._robot_refused.add(record.trial_id)
             self._robot_refusals += 1
         elif record.trial_id not in self._robot_failures:
             self._robot_failures.append(record.trial_id)

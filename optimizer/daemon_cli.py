@@ -38,6 +38,9 @@ def run(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.seed < 0:  # the optimizer's random streams take seeds ≥ 0 (as `simreal run --seed`)
+        print("error: --seed must be ≥ 0", file=sys.stderr)
+        return 2
     try:
         study = load_study(args.study)
     except StudyError as err:

@@ -133,8 +133,13 @@ class SafeRealRegion:
             near = ((u[:, None, :] - a[None, :, :]) ** 2).sum(-1).min(1) <= self.step ** 2
             ok &= near
         if refused is not None and np.size(refused):
-            ok &= outside_balls(u, refused, self.step / 2 if self.step is not None else REFUSED_RADIUS)
+            ok &= outside_balls(u, refused, self.refused_radius)
         return ok
+
+    @property
+    def refused_radius(self) -> float:
+        """The radius of the ball a refused candidate keeps out of S: r/2, or REFUSED_RADIUS without a step."""
+        return self.step / 2 if self.step is not None else REFUSED_RADIUS
 
 
 def outside_balls(u: np.ndarray, centres: np.ndarray, radius: float) -> np.ndarray:

@@ -39,6 +39,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -262,6 +263,9 @@ def _check_sequence(changes: Any, scenario) -> None:
         raise StudyError(f"task.sequence: {exc}") from None
 
 
+MAX_NAME_LENGTH = 128  # the broker's limit on a study's name (protocol/keys.py, NAME_RE)
+_STUDY_NAME_RE = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_NAME_LENGTH}}}")
+
 MIN_RELATIVE_WIDTH = 1e-6  # a parameter's width against its magnitude: ≥ 4·10⁹ floats across [lo, hi]
 
 
@@ -370,8 +374,11 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
             raise StudyError(f"{source_name}: cannot store the study with its overrides: {err}") from None
     _check_keys(data, _TOP_KEYS, "")
     name = data.get("name")
-    if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum():
-        raise StudyError(f"name must be a non-empty identifier (letters, digits, _ and -), not {name!r}")
+    # the broker's names (protocol/keys.py: ASCII, ≤ 128), less '.': str.isalnum() also took 'förrester' or
+    # a 200-letter name, which `simreal run` then failed on with a traceback once its broker and workers ran
+    if not isinstance(name, str) or not _STUDY_NAME_RE.fullmatch(name):
+        raise StudyError(f"name must be a non-empty identifier (letters, digits, _ and -), not {name!r}: at most "
+                         f"{MAX_NAME_LENGTH} ASCII characters A-Z, a-z, 0-9, _ and -")
     pos, nonneg, posint = {"positive": True}, {"nonneg": True}, {"positive": True, "integer": True}
     model = _parse_dataclass(Model, _table(data, "model"), "model", {
         "lengthscale_fraction": pos, "alpha": pos, "sigma_sim": pos, "sigma_error": pos,
