@@ -239,7 +239,9 @@ class Cm730Driver:
                 if len(status.params) == self.map.block_length:
                     reading.imu_block = status.params
             elif len(status.params) == 2:
-                reading.positions[device_id] = status.params[0] | (status.params[1] << 8)
+                ticks = status.params[0] | (status.params[1] << 8)
+                if ticks < reg.TICKS_PER_REV:  # an MX in joint mode reads 0..4095: anything else is no position
+                    reading.positions[device_id] = ticks
         if len(got) < 1 + len(self.servo_ids):
             self.stats.timeouts += 1
         reading.t_done = time.monotonic()

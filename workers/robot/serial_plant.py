@@ -5,9 +5,10 @@ the bulk read, runs the attitude filter on the IMU (gyro + accelerometer → q) 
 state; `write()` sends the joint targets and stiffness as one SYNC_WRITE (goal ticks, P = 32·stiffness).
 
 Safety (enforced here, whatever the controller does):
-- watchdog: no valid IMU block for `imu_timeout_s` (100 ms), a servo silent as long, status errors that
-  mean hardware trouble (voltage, overheating, overload), checksum errors in `max_bad_cycles`
-  consecutive cycles, or a dead port → `safe_stop()`, then `PlantFault(reason)`;
+- watchdog: no valid IMU block for `imu_timeout_s` (100 ms; also when the loop itself stalled as long), a
+  servo silent as long, status errors that mean hardware trouble (voltage, overheating, overload),
+  checksum errors in `max_bad_cycles` consecutive cycles, or a dead port → `safe_stop()`, then
+  `PlantFault(reason)`;
 - `interrupt` (an Event set by SIGINT/SIGTERM or a broker cancel) → `safe_stop()`, then
   `PlantInterrupted(reason)` at the next cycle;
 - `safe_stop()`: "crouch" ramps to a crouch over `crouch_s` from the last goal written and holds it with
@@ -20,6 +21,9 @@ Safety (enforced here, whatever the controller does):
   burst of the goals it missed would be a jump). When the stop does not reach the robot (the link is
   gone) the fault's or interrupt's reason says so (`safe_state_note`): its servos may still hold their
   last goal with torque on;
+- the stand-up takes over from the present positions only when two consecutive complete readings agree
+  (`_take_over`): a corrupted status whose checksum still holds is not the first goal of a servo; and only
+  when the accelerometer reads gravity (within the filter's tolerance) while the robot is held;
 - a non-finite joint target or stiffness is never turned into a goal (int(NaN) & 0xFF is tick 0, half
   a turn away): the plant stops safely and raises `PlantFault`.
 """
@@ -36,11 +40,12 @@ from simreal.workers.gait.joints import JOINT_INDEX, JOINT_NAMES, N_JOINTS
 from simreal.workers.gait.plant import CONTROL_DT, JointCommand, SensorState
 from simreal.workers.robot import protocol1 as p1
 from simreal.workers.robot import registers as reg
-from simreal.workers.robot.attitude import AttitudeFilter
-from simreal.workers.robot.driver import Cm730Driver, LinkError, LinkTimeout
+from simreal.workers.robot.attitude import G, AttitudeFilter
+from simreal.workers.robot.driver import Cm730Driver, CycleReading, LinkError, LinkTimeout
 
 SAFE_STATES = ("crouch", "torque-off")
 HARDWARE_ERRORS = 0x01 | 0x04 | 0x20  # input voltage, overheating, overload
+TAKE_OVER_TOLERANCE_RAD = 0.05  # two readings 10 ms apart of a held robot: 5 rad/s apart is no held robot
 
 
 class PlantFault(Exception):
@@ -163,11 +168,16 @@ class SerialPlant:
         self._last_servo = {sid: now + self.boot_s for sid in self.driver.servo_ids}  # booting: silent
         self._bad_cycles = 0
         self._checksum_seen = self.driver.checksum_errors
-        reading = self._cycle()
-        while reading.imu_block is None or len(reading.positions) < len(self.driver.servo_ids):
-            reading = self._cycle()  # the watchdog ends this (after boot_s + imu_timeout_s for servos)
+        reading = self._take_over()
         present = self._positions.copy()
-        self.filter.reset(self.driver.map.acc_from_block(reading.imu_block))
+        acc = self.driver.map.acc_from_block(reading.imu_block)
+        gravity = float(np.linalg.norm(acc))
+        if abs(gravity - G) > self.filter.acc_tolerance * G:
+            # held still it must read gravity: else the tilt is unknown (a dead sensor reads 0, which the
+            # filter takes for upright) and the filter, which trusts only |a| near g, would never correct it
+            self._fault(f"the CM730's accelerometer reads |a| = {gravity:.2f} m/s² while the robot is held "
+                        f"(gravity: {G} m/s²): its tilt is unknown; check the IMU and the --cm730 register map")
+        self.filter.reset(acc)
         self.write(JointCommand(present, np.ones(N_JOINTS)))
         try:
             self.driver.set_torque(True)
@@ -191,6 +201,32 @@ class SerialPlant:
                         NotUpright)
         self._t0 = self._next
         return self.read()
+
+    def _take_over(self) -> CycleReading:
+        """Cycle until two consecutive complete readings (IMU and every servo) agree on where the held robot
+        stands, and return the last. The take-over's first goal is the present position: a single status whose
+        checksum held over a corrupted position (1 in 256 corruptions do) would send that servo half a turn
+        in one cycle. The watchdog ends the wait for silent devices; positions that keep jumping end it too."""
+        ids = self.driver.servo_ids
+        previous: np.ndarray | None = None
+        deadline: float | None = None  # counted from the first complete reading
+        while True:
+            reading = self._cycle()
+            if reading.imu_block is None or len(reading.positions) < len(ids):
+                continue  # the watchdog ends this (after boot_s + imu_timeout_s for servos)
+            ticks = np.array([reading.positions[sid] for sid in ids])
+            if previous is not None:
+                jump = np.abs(ticks - previous)
+                if jump.max() * reg.RAD_PER_TICK <= TAKE_OVER_TOLERANCE_RAD:
+                    return reading
+                if self.clock.now() >= deadline:
+                    i = int(jump.argmax())
+                    self._fault(f"servo {ids[i]}'s position does not settle while the robot is held "
+                                f"({previous[i]} → {ticks[i]} ticks between readings): not taken over; check the "
+                                "servo and its cable")
+            else:
+                deadline = self.clock.now() + self.imu_timeout_s
+            previous = ticks
 
     def read(self) -> SensorState:
         reading = self._cycle()
@@ -297,6 +333,11 @@ class SerialPlant:
                 except p1.ServoError as exc:
                     self._fault(str(exc))
         if reading.imu_block is not None:
+            if now - self._last_imu >= self.imu_timeout_s - 1e-9:
+                # the loop itself stalled (a starved or stopped process: Ctrl-Z): it walked blind that long,
+                # and the attitude filter, which integrates one period per reading, missed that rotation
+                self._fault(f"watchdog: no valid IMU packet from the CM730 for {(now - self._last_imu) * 1e3:.0f} "
+                            "ms (the 100 Hz loop was stalled)")
             self._last_imu = now
             acc = self.driver.map.acc_from_block(reading.imu_block)
             gyro = self.driver.map.gyro_from_block(reading.imu_block)
