@@ -1,4 +1,5 @@
-"""A device's late answer must not pass for the next request's answer.
+"""The driver on a line that misbehaves in time: a device's late answer must not pass for the next request's
+answer, and a line that never falls silent must still time out.
 
 A scripted CM730 bus on a real pseudo-terminal: it leaves one bulk read unanswered past the host's
 timeout, then answers it the moment the next request arrives (the late answer), and answers the next
@@ -117,3 +118,36 @@ def test_the_fake_robot_answers_no_sooner_than_a_bus_can(tmp_path, rate):
                           "--wire-baud", rate], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--wire-baud must be > 0" in out.stderr, out.stderr
     assert not (tmp_path / "tty").exists()
+
+
+class _NoisyLine:
+    """A line that never falls silent: every read returns noise (a loose ground, a flooding device)."""
+
+    in_waiting = 64
+
+    def write(self, data: bytes) -> None:
+        pass
+
+    def read(self, n: int) -> bytes:
+        return b"\x5a" * n
+
+    def reset_input_buffer(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_line_that_never_falls_silent_still_times_out():
+    """The deadline was looked at only after an empty read: on a line that always had bytes, a cycle never
+    ended (the 100 Hz loop hung, its watchdog with it)."""
+    import threading
+
+    driver = Cm730Driver(_NoisyLine(), timeout=0.01)
+    done = threading.Event()
+    reading: list = []
+    worker = threading.Thread(target=lambda: (reading.append(driver.read_cycle()), done.set()), daemon=True)
+    worker.start()
+    assert done.wait(30), "read_cycle never returned"
+    assert reading[0].positions == {} and reading[0].imu_block is None
+    assert driver.stats.timeouts == 1 and driver.parser.discarded > 0

@@ -154,6 +154,8 @@ class Cm730Driver:
                         self.stats.stale_replies += 1
                         continue
                     got[packet.id] = packet
+                if arrived >= deadline:  # a line that never falls silent (noise, a flood) times out as well
+                    break
                 continue
             remaining = deadline - time.monotonic()
             if remaining <= 0:
