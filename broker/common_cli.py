@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import threading
 
@@ -14,10 +15,22 @@ def add_endpoint(parser: argparse.ArgumentParser) -> None:
                         help="a Zenoh JSON5 config (TLS, user/password) to start from")
 
 
+def seconds(text: str) -> float:
+    """argparse's type for --timeout: a finite number > 0 (a NaN deadline is never reached: the command would
+    wait for an absent broker for ever, and a timeout of 0 or less gives it no chance to answer)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number of seconds > 0")
+    return value
+
+
 def add_connection(parser: argparse.ArgumentParser) -> None:
     """The endpoint options and --timeout, for commands that give up when the broker does not answer."""
     add_endpoint(parser)
-    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the broker")
+    parser.add_argument("--timeout", type=seconds, default=5.0, help="seconds to wait for the broker")
 
 
 def stop_on_signals() -> threading.Event:

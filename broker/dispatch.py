@@ -25,6 +25,9 @@ Rules (DESIGN.md, "One trial's way" and its failure paths):
   was its last attempt (a result of an earlier one is acknowledged and ignored). A result from an attempt that does
   not hold the lease while another does, or that is not an attempt of the trial, is refused (conflict).
 - The `real` pool takes one worker at a time; a second one is refused with the first one's name.
+- A worker name is one worker's: while a worker of one fidelity is present, a worker of the other fidelity under
+  its name is refused, and its liveliness token ignored.
+- A result or failure that would make the trial's record too large for a reply (MAX_RECORD) is refused.
 """
 from __future__ import annotations
 
@@ -38,6 +41,7 @@ from simreal.broker.events import (
     WorkerAlive, WorkerGone, error_reply,
 )
 from simreal.broker.operator_ops import OperatorOps
+from simreal.protocol.messages import MAX_RECORD, packed_size
 
 FORGET_WORKER_S = 600.0
 log = logging.getLogger("simreal.broker.dispatch")
@@ -171,6 +175,23 @@ class Dispatch(OperatorOps):
         worker = self.workers.get(name)
         return worker is not None and (worker.alive or now - worker.last_seen < self.presence)
 
+    def _name_taken(self, name: str, fidelity: str, handle: int | None, now: float) -> bool:
+        """Whether a present worker of the other fidelity has this name; then refuse the request (`handle`) or
+        ignore the liveliness token (None). State is kept per name: a sim worker under the robot worker's name
+        (`--name` given twice) would otherwise take each lease of the robot as its own, and its every pull would
+        interrupt the walk the robot is on."""
+        worker = self.workers.get(name)
+        if worker is None or worker.fidelity == fidelity or not self._present(name, now):
+            return False
+        if handle is None:
+            log.warning("ignored the %s liveliness token of %s: a %s worker has that name", fidelity, name,
+                        worker.fidelity)
+            return True
+        where = f" on {worker.host} (pid {worker.pid})" if worker.host else ""
+        self._emit(error_reply(handle, "refused", f"the worker name {name!r} is in use by a {worker.fidelity} "
+                                                  f"worker{where}; give each worker a name of its own (--name)"))
+        return True
+
     def _claim_real(self, name: str, handle: int, now: float) -> bool:
         """Give the robot slot to `name` unless another present worker holds it (then refuse)."""
         holder = self.real_holder
@@ -259,12 +280,14 @@ class Dispatch(OperatorOps):
 
     # ------------------------------------------------------------ liveness
     def _alive(self, event: WorkerAlive) -> None:
+        if self._name_taken(event.worker, event.fidelity, None, event.now):
+            return
         worker = self._worker(event.worker, event.fidelity, event.now)
         worker.alive = True
 
     def _gone(self, event: WorkerGone) -> None:
         worker = self.workers.get(event.worker)
-        if worker is None:
+        if worker is None or worker.fidelity != event.fidelity:  # not this worker's token (`_name_taken`)
             return
         worker.alive = False
         worker.last_seen = min(worker.last_seen, event.now - self.presence)
@@ -364,6 +387,8 @@ class Dispatch(OperatorOps):
 
     # ------------------------------------------------------------ the worker's side
     def _op_hello(self, body: dict, handle: int, now: float) -> None:
+        if self._name_taken(body["worker"], body["fidelity"], handle, now):
+            return
         if body["fidelity"] == "real" and not self._claim_real(body["worker"], handle, now):
             return
         worker = self._worker(body["worker"], body["fidelity"], now)
@@ -372,6 +397,8 @@ class Dispatch(OperatorOps):
 
     def _op_next(self, body: dict, handle: int, now: float) -> None:
         name, fidelity = body["worker"], body["fidelity"]
+        if self._name_taken(name, fidelity, handle, now):
+            return
         if fidelity == "real" and not self._claim_real(name, handle, now):
             return
         worker = self._worker(name, fidelity, now)
@@ -394,6 +421,8 @@ class Dispatch(OperatorOps):
         return lease is not None and lease.worker == body["worker"] and lease.attempt == body["attempt"]
 
     def _op_heartbeat(self, body: dict, handle: int, now: float) -> None:
+        if self._name_taken(body["worker"], body["fidelity"], handle, now):
+            return
         worker = self._worker(body["worker"], body["fidelity"], now)
         if self._holds(body):
             lease = self.leases[body["trial_id"]]
@@ -433,9 +462,25 @@ class Dispatch(OperatorOps):
                                               f"{body['worker']} (attempt {body['attempt']})"))
         return None
 
+    def _fits(self, trial: Trial, body: dict, added: dict, handle: int) -> bool:
+        """Whether the trial's record with `added` (what the request puts in it) stays within MAX_RECORD; else
+        refuse the request, which changes nothing: a record that no reply can carry could never be read back
+        (`get`, `wait`), and it would stop every page of `trials` and `finished` that reaches it for good."""
+        size = packed_size(trial.record()) + packed_size(added)
+        if size <= MAX_RECORD:
+            return True
+        self._emit(error_reply(handle, "too_large", f"trial {trial.trial_id!r} would have a record of {size} bytes "
+                                                    f"with this {'result' if 'costs' in added else 'failure'}, over "
+                                                    f"the {MAX_RECORD}-byte limit; nothing was recorded"))
+        log.warning("refused an oversized outcome of trial %s from %s (%d bytes)", trial.trial_id, body["worker"], size)
+        return False
+
     def _op_result(self, body: dict, handle: int, now: float) -> None:
         trial = self._deliverable(body, handle, now)
         if trial is None:
+            return
+        if not self._fits(trial, body, {k: body[k] for k in ("cost", "costs", "fell", "components", "duration")},
+                          handle):
             return
         self._close_attempt(trial, body["attempt"], "done", now)
         for entry in trial.attempts:  # a late result of an attempt already counted as lost
@@ -452,6 +497,8 @@ class Dispatch(OperatorOps):
             return
         if not self._holds(body):  # the failure of an attempt already counted as lost changes nothing
             self._emit(Reply(handle, {"ok": True, "recorded": False, "state": trial.state}))
+            return
+        if not self._fits(trial, body, {"reason": body["reason"], "outcome": body["reason"]}, handle):  # both keep it
             return
         kind = "interrupted" if body["interrupted"] else "failed"
         self._close_attempt(trial, body["attempt"], f"{kind}: {body['reason']}", now)

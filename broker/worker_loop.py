@@ -165,6 +165,11 @@ class _Worker:
                 reply = self._call(op, fields)
             except BrokerError as exc:
                 log.warning("broker refused %s for trial %s: %s", op, fields["trial_id"], exc)
+                if op == "result" and exc.code == "too_large":
+                    # The attempt ran but its result cannot be kept: its failure says why, where otherwise the
+                    # lease would be lost at the next pull with no word of the reason.
+                    self._deliver("failure", {k: fields[k] for k in ("worker", "trial_id", "attempt")} | {
+                        "reason": f"the broker refused the result: {exc}"[:10_000], "interrupted": False}, patience)
                 return
             if reply is not None:
                 return

@@ -16,8 +16,9 @@ RPC_ALL = f"{PREFIX}/rpc/*"
 ALIVE_ALL = f"{PREFIX}/alive/**"
 FINISHED_ALL = f"{PREFIX}/finished/**"
 
-# Names that become one chunk of a key expression: no '/', wildcards ('*', '$'), '#' or '?'.
-NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,128}$")
+# Names that become one chunk of a key expression: no '/', wildcards ('*', '$'), '#' or '?'. `\Z`, not `$`:
+# `$` also matches before a final newline, which let "t1\n" through as a name of its own.
+NAME_RE = re.compile(r"^[A-Za-z0-9_.\-]{1,128}\Z")
 
 
 def check_name(kind: str, value: object) -> str:

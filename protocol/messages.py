@@ -35,13 +35,17 @@ MAX_PAYLOAD = 1 << 20  # bytes
 FIDELITIES = ("sim", "real")
 STATES = ("queued", "running", "done", "failed", "interrupted", "abandoned")
 FINISHED_STATES = frozenset({"done", "failed", "interrupted", "abandoned"})
-PARAM_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]{0,63}$")
+PARAM_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]{0,63}\Z")  # \Z: `$` would take a final newline
 MAX_PARAMS = 64
 MAX_COSTS = 100_000
 # Free-form maps: levels of maps and lists (the map's own counted), values in all, and size as JSON
 MAX_DEPTH = 32
 MAX_VALUES = 10_000
 MAX_JSON_BYTES = 64 * 1024
+# A trial's record as msgpack, at most: it must go out whole in a reply (`get`, `wait`, a page of `trials` or
+# `finished`) under MAX_PAYLOAD, with room left for what the broker adds later (lost attempts, their reasons).
+# Each field has its own limit, but together (100 000 costs, 64 KiB of meta, failure reasons) they exceed it.
+MAX_RECORD = MAX_PAYLOAD - 64 * 1024
 
 
 class ProtocolError(ValueError):
@@ -270,6 +274,11 @@ def validate(fields: dict[str, tuple[Check, Any]], message: Any, what: str) -> d
         else:
             out[field] = default
     return out
+
+
+def packed_size(value: Any) -> int:
+    """Bytes of `value` as msgpack, as `encode` writes it."""
+    return len(msgpack.packb(value, use_bin_type=True))
 
 
 def encode(message: dict) -> bytes:
