@@ -5,6 +5,7 @@ import argparse
 import csv
 import io
 import json
+import math
 import sys
 
 from simreal.broker.client import BrokerError, Client, TrialRecord
@@ -79,9 +80,25 @@ def _show(r: TrialRecord) -> str:
     return "\n".join(lines)
 
 
+def strict_json(value: object, indent: int | None = 1) -> str:
+    """JSON that strict parsers (jq, JavaScript) take: a non-finite float, which the free-form maps
+    `components` and `meta` may hold, is null (Python's json writes NaN and Infinity, which they refuse)."""
+    return json.dumps(_finite(value), indent=indent, allow_nan=False)
+
+
+def _finite(value: object) -> object:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
+
+
 def export(records: list[TrialRecord], fmt: str) -> str:
     if fmt == "json":
-        return json.dumps([r.to_dict() for r in records], indent=1)
+        return strict_json([r.to_dict() for r in records])
     names = sorted({k for r in records for k in r.params})
     comps = sorted({k for r in records for k in (r.components or {})})
     out = io.StringIO()
@@ -176,12 +193,12 @@ def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
     if args.action == "list":
         records = _trials(c, args)
         if args.json:
-            print(json.dumps([r.to_dict() for r in records], indent=1))
+            print(strict_json([r.to_dict() for r in records]))
         else:
             print("\n".join(_line(r) for r in records) if records else "no trials")
     elif args.action == "show":
         record = c.get(args.trial_id)
-        print(json.dumps(record.to_dict(), indent=1) if args.json else _show(record))
+        print(strict_json(record.to_dict()) if args.json else _show(record))
     elif args.action == "retry":
         c.retry(args.trial_id)
         print(f"trial {args.trial_id} queued again")
@@ -210,6 +227,6 @@ def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
             print(f"stopped waiting; trial {tid} was not finished and goes on (queued or running): "
                   f"`simreal trials abandon {tid}` gives it up", file=sys.stderr)
             return 130
-        print(json.dumps(record.to_dict(), indent=1) if args.json else _show(record))
+        print(strict_json(record.to_dict()) if args.json else _show(record))
         return 0 if record.state == "done" else 1
     return 0
