@@ -76,12 +76,25 @@ class Display:
     be written (its pipe's reader exited, its terminal hung up) ends the display, not the study: the run's
     state is in its ledger and logs."""
 
+    NOTES = 5  # the operator's last lines kept below a terminal's screen
+
     def __init__(self, stream: TextIO = sys.stdout, interval: float = 1.0) -> None:
         self.stream: TextIO | None = stream
         self.interval = interval
         self.tty = stream.isatty()
         self._last = 0.0
         self._last_line = ""
+        self.notes: list[str] = []
+
+    def note(self, text: str) -> bool:
+        """Keep a line for the operator (a child of the run started again) below a terminal's screen, from the
+        next redraw on: printed between two redraws it would be wiped by the next within a second. False where
+        there is no screen (one line per update: the caller prints it, in order with them) or it stopped."""
+        if not self.tty or self.stream is None:
+            return False
+        self.notes = (self.notes + [text])[-self.NOTES:]
+        self._last = 0.0  # redraw at the next update
+        return True
 
     def __call__(self, snap: Snapshot) -> None:
         now = time.monotonic()
@@ -89,7 +102,7 @@ class Display:
             return
         self._last = now
         if self.tty:
-            text = "\x1b[H\x1b[J" + render(snap) + "\n"
+            text = "\x1b[H\x1b[J" + render(snap) + "\n" + "".join(f"{note}\n" for note in self.notes)
         else:
             line = one_line(snap)
             if line == self._last_line:

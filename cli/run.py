@@ -20,14 +20,20 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import shlex
+import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from simreal.broker.common_cli import stop_on_signals
 from simreal.studies import Study, StudyError, load_study, parse_override, parse_study
+
+if TYPE_CHECKING:  # the display imports the optimizer: only `simreal run` itself pays for that
+    from simreal.cli.progress import Display
 
 log = logging.getLogger("simreal.run")
 SIM_NICE = 10  # the sim workers' niceness next to the robot's loops: a tenth of a normal process's CPU share
@@ -106,8 +112,32 @@ def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:
 
 
 def resume_command(out: Path, port: int) -> str:
-    """What resumes this run: DIR keeps the study, the seed and the schedule; the port is this machine's."""
-    return f"simreal run --out {out}" + (f" --port {port}" if port != 7447 else "")
+    """What resumes this run: DIR keeps the study, the seed and the schedule; the port is this machine's.
+    Quoted for a shell: a DIR with a space or a quote in it is pasted back as one argument."""
+    return f"simreal run --out {shlex.quote(str(out))}" + (f" --port {port}" if port != 7447 else "")
+
+
+def _flag_error(args: argparse.Namespace) -> str | None:
+    """What is wrong with a given flag, checked before anything is written or started (a child refusing its
+    flag, or the daemon refusing a seed, would otherwise surface only after the run had started its broker)."""
+    if args.sim_workers is not None and args.sim_workers < 0:
+        return "--sim-workers must be ≥ 0"
+    if args.jobs is not None and args.jobs < 1:
+        return "--jobs must be ≥ 1"
+    if args.seed is not None and args.seed < 0:
+        return "--seed must be ≥ 0"
+    if not 1 <= args.port <= 65535:
+        return "--port must be in 1..65535"
+    if args.function_delay is not None and not all(math.isfinite(d) and d >= 0 for d in args.function_delay):
+        return "--function-delay takes two numbers of seconds ≥ 0"
+    return None
+
+
+def _last_error(log_path: Path, offset: int) -> str:
+    """The last `error: ...` line of a child's log from `offset` (what it said as it exited; a resumed run's
+    logs hold earlier runs' lines before), or ''."""
+    errors = [line for line in _read_from(log_path, offset).splitlines() if line.startswith("error: ")]
+    return errors[-1][len("error: "):][:300] if errors else ""
 
 
 class Processes:
@@ -120,6 +150,7 @@ class Processes:
         self.groups: list[tuple[str, list[subprocess.Popen]]] = []
         self.started: dict[int, tuple[str, str, list[str]]] = {}  # pid → (role, name, argv)
         self.restarts: dict[str, int] = {}  # name → times restarted
+        self.log_start: dict[int, int] = {}  # pid → size of its (appended) log when it started
 
     def start(self, role: str, name: str, argv: list[str]) -> subprocess.Popen:
         from simreal.broker.processes import spawn
@@ -128,6 +159,7 @@ class Processes:
         earlier = [p for _, procs in self.groups[:index] for p in procs]
         # started again after later roles: they cannot hold its lifeline, so it waits for their pids instead
         later = [(r, p) for r, procs in self.groups[index + 1:] for p in procs]
+        log_start = _log_size(self.logs / f"{name}.log")
         proc = spawn(argv, str(self.logs / f"{name}.log"), outlives=earlier,
                      kill_after=STOP_TIMEOUT.get(role, DEFAULT_STOP_TIMEOUT), after=[p for _, p in later],
                      grace=max((STOP_TIMEOUT.get(r, DEFAULT_STOP_TIMEOUT) for r, _ in later), default=0.0))
@@ -136,6 +168,7 @@ class Processes:
         else:
             self.groups.append((role, [proc]))
         self.started[proc.pid] = (role, name, argv)
+        self.log_start[proc.pid] = log_start
         log.info("started %s (pid %d): simreal %s", name, proc.pid, " ".join(argv))
         return proc
 
@@ -146,12 +179,24 @@ class Processes:
         role, name, _ = self.started[proc.pid]
         return f"{name} ({role}) pid {proc.pid} exited with {proc.returncode}"
 
+    def check_alive(self) -> None:
+        """RuntimeError naming every child that has exited (and what its log said last), while the run starts:
+        a child that exits then (a flag it refuses, a crash on start) would otherwise cost the whole wait for
+        the workers and end in a count of them that names none."""
+        dead = self.dead()
+        if dead:
+            said = [(self.describe(p), _last_error(self.logs / f"{self.started[p.pid][1]}.log",
+                                                   self.log_start.get(p.pid, 0))) for p in dead]
+            raise RuntimeError("a process of this run exited while it started: " + "; ".join(
+                f"{what}" + (f" ({text})" if text else "") for what, text in said) + f" (see {self.logs})")
+
     def restart(self, proc: subprocess.Popen) -> subprocess.Popen:
         """A dead child started again with the same arguments, in its place among its role's. (The children
         of later roles held the dead one's lifeline and cannot be given the new one's: should this process be
         killed hard afterwards, a restarted broker waits for their pids to end, up to their stop timeouts,
         so that the robot worker's last result still reaches it.)"""
         role, name, argv = self.started.pop(proc.pid)
+        self.log_start.pop(proc.pid, None)
         proc.lifeline.close()  # type: ignore[attr-defined]  # it is dead: nothing holds its place any more
         for group_role, procs in self.groups:
             if group_role == role:
@@ -263,8 +308,13 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
             procs.start("robot", "robot", ["worker", "robot", "--port", str(link), "--connect", connect,
                                            "--no-confirm", "--name", "robot", *limits])
     expected = (args.sim_workers if sim_on else 0) + int(real_on)
+
+    def stop_or_died() -> bool:
+        procs.check_alive()
+        return stop()
+
     with Client(connect, timeout=30.0) as client:
-        wait_workers(client, expected, timeout=90.0, stop=stop)
+        wait_workers(client, expected, timeout=90.0, stop=stop_or_died)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -274,8 +324,9 @@ def run(args: argparse.Namespace) -> int:
     from simreal.optimizer.daemon_cli import run_through_broker_restarts
     from simreal.optimizer.threads import limit_blas_threads
 
-    if args.sim_workers is not None and args.sim_workers < 0:
-        print("error: --sim-workers must be ≥ 0", file=sys.stderr)
+    problem = _flag_error(args)
+    if problem is not None:
+        print(f"error: {problem}", file=sys.stderr)
         return 2
     try:
         name = args.study or "ankle2d"
@@ -315,7 +366,7 @@ def run(args: argparse.Namespace) -> int:
                     offset = _log_size(logs / f"{name}.log")
                     new = procs.restart(proc)
                     notice(f"simreal run: {what}; started it again (pid {new.pid}, restart "
-                           f"{procs.restarts[name]} of {MAX_RESTARTS}; see {logs / (name + '.log')})")
+                           f"{procs.restarts[name]} of {MAX_RESTARTS}; see {logs / (name + '.log')})", display)
                     log.warning("%s; restarted as pid %d", what, new.pid)
                     if role == "broker":
                         _wait_for_broker(new, logs / f"{name}.log", offset, connect, timeout=60.0, stop=stop.is_set)
@@ -346,13 +397,40 @@ def run(args: argparse.Namespace) -> int:
     finally:
         procs.stop_all()
     if code == 0 and not args.no_report:
-        _report(out)
+        code = _report_unless_stopped(out, stop.is_set())
     return code
 
 
-def notice(text: str) -> None:
-    """A line for the operator mid-run: on stdout, and in the log alone when stdout can no longer be written
-    (its pipe's reader exited, its terminal hung up): a lost notice must not end the study."""
+def _report_unless_stopped(out: Path, stopped: bool) -> int:
+    """Write the report (its evaluation walks take a minute or more) unless Ctrl-C or SIGTERM came while the
+    children stopped, or comes while it is written: the study is complete either way, and what the report
+    walked is only kept once whole (report/evaluation.py), so `simreal report DIR` can write it later."""
+    later = f"the study is complete; write its report with: simreal report {shlex.quote(str(out))}"
+    if stopped:
+        print(f"stopped before the report; {later}")
+        return 130
+    # The children are stopped: nothing is left to stop in order, so a signal may now end this process's
+    # work at once (stop_on_signals' handlers only set an event, which nothing reads any more).
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        _report(out)
+    except KeyboardInterrupt:
+        print(f"stopped while writing the report; {later}")
+        return 130
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return 0
+
+
+def notice(text: str, display: Display | None = None) -> None:
+    """A line for the operator mid-run: on the display's screen (a terminal's), else on stdout, and in the log
+    alone when stdout can no longer be written (its pipe's reader exited, its terminal hung up): a lost notice
+    must not end the study."""
+    if display is not None and display.note(text):
+        return
     try:
         print(text, flush=True)
     except OSError as exc:

@@ -12,6 +12,8 @@ import sys
 from simreal.broker.common_cli import add_endpoint, stop_on_signals
 from simreal.broker.worker_loop import WorkerRefused, serve
 
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_endpoint(parser)
@@ -22,15 +24,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "it): on a machine it shares with the robot's 100 Hz loop or the fake robot")
     parser.add_argument("--name", help="worker name (default sim-<host>-<pid>)")
     parser.add_argument("--scenario", help="scenario for assignments whose task names none")
-    parser.add_argument("--max-trials", type=int, help="exit after this many trials")
-    parser.add_argument("--log-level", default="WARNING")
+    parser.add_argument("--max-trials", type=int, help="exit after this many trials (≥ 1)")
+    # choices: an unknown level is a usage error (exit 2), not logging's ValueError traceback
+    parser.add_argument("--log-level", default="WARNING", type=str.upper, choices=LOG_LEVELS)
 
 
 def run(args: argparse.Namespace) -> int:
-    logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
+    logging.basicConfig(level=args.log_level, stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if args.jobs < 1:
         print("error: --jobs must be ≥ 1", file=sys.stderr)
+        return 2
+    if args.max_trials is not None and args.max_trials < 1:
+        print("error: --max-trials must be ≥ 1", file=sys.stderr)
         return 2
     cores = len(os.sched_getaffinity(0))
     if args.jobs > cores:  # allowed (a shared machine's cores may free up), but each walk then runs slower
