@@ -21,6 +21,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import shlex
 import signal
 import subprocess
@@ -42,6 +43,7 @@ DEFAULT_STOP_TIMEOUT = 5.0
 MAX_RESTARTS = 3  # a child of these roles that died is started again this often, then the run stops
 RESTARTED = ("broker", "sim")  # the fake robot and the robot worker are not: a walk cut off needs an operator
 RUN_FILE = "run.json"  # besides study.toml, what a resume needs: the seed and the schedule
+RUN_LOCK = ".run.lock"  # held by the run that uses DIR (its pid inside)
 DEFAULTS: dict[str, Any] = {"seed": 0, "sequential": False, "sim_workers": 2, "jobs": 1, "function_delay": [0.2, 1.0]}
 
 
@@ -318,12 +320,6 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
 
 
 def run(args: argparse.Namespace) -> int:
-    from simreal.broker.client import BrokerUnavailable, Client
-    from simreal.broker.processes import Stopped
-    from simreal.cli.progress import Display
-    from simreal.optimizer.daemon_cli import run_through_broker_restarts
-    from simreal.optimizer.threads import limit_blas_threads
-
     problem = _flag_error(args)
     if problem is not None:
         print(f"error: {problem}", file=sys.stderr)
@@ -336,6 +332,50 @@ def run(args: argparse.Namespace) -> int:
     except StudyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        lock = _lock_run_folder(out)
+    except OSError as err:
+        print(f"error: cannot use {out} as the run folder: {err}", file=sys.stderr)
+        return 2
+    if isinstance(lock, str):
+        print(f"error: {lock}", file=sys.stderr)
+        return 2
+    try:
+        return _run_in(out, study, options, args)
+    finally:
+        lock.close()
+
+
+def _lock_run_folder(out: Path):
+    """The open lock file of DIR (held until closed, released by the OS when this process dies), or what
+    holds it. One run per folder: a second `simreal run --out DIR` rewrote DIR/study.toml and run.json, what
+    the running run resumes from, before its broker found the ledger in use."""
+    import fcntl
+
+    lock = open(out / RUN_LOCK, "a+")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        holder = lock.read().strip() or "?"
+        lock.close()
+        return f"{out} is in use by another simreal run (pid {holder}); stop it first, or choose another --out"
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")
+    lock.flush()
+    return lock
+
+
+def _run_in(out: Path, study: Study, options: dict[str, Any], args: argparse.Namespace) -> int:
+    """`run` once DIR is this process's: the children, the study, the report."""
+    from simreal.broker.client import BrokerUnavailable, Client
+    from simreal.broker.processes import Stopped
+    from simreal.cli.progress import Display
+    from simreal.optimizer.daemon_cli import run_through_broker_restarts
+    from simreal.optimizer.threads import limit_blas_threads
+
     logs = out / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     resuming = (out / "ledger.sqlite").exists()

@@ -98,3 +98,33 @@ def test_ctrl_c_while_the_report_is_written_ends_the_run(tmp_path):
     assert not (out / "report.md").exists()
     children = [int(p) for p in re.findall(r"\(pid (\d+)\)", (out / "run.log").read_text())]
     assert children and not any(pid_alive(pid) for pid in children), "a process of the run outlived it"
+
+
+def test_a_second_run_on_a_folder_in_use_is_refused_before_it_writes_anything(tmp_path):
+    """It rewrote DIR/study.toml and run.json (what the first run resumes from) with its own flags, and only
+    then did its broker find the ledger locked."""
+    out = tmp_path / "run"
+    first = subprocess.Popen([sys.executable, "-m", "simreal.cli", "run", "forrester", "--out", str(out), "--port",
+                              str(free_port()), "-k", "1", "--function-delay", "0.2", "30", "--no-display",
+                              "--no-report"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "ledger.sqlite").exists():  # its broker is up: the run is under way
+            assert first.poll() is None and time.monotonic() < deadline, "the first run did not start"
+            time.sleep(0.2)
+        saved = {name: (out / name).read_bytes() for name in ("study.toml", "run.json")}
+        second = subprocess.run([sys.executable, "-m", "simreal.cli", "run", "forrester", "--out", str(out),
+                                 "--port", str(free_port()), "-k", "2", "--function-delay", "0.1", "1", "--no-display",
+                                 "--no-report"], capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2, second.stdout[-2000:] + second.stderr[-2000:]
+        assert f"in use by another simreal run (pid {first.pid})" in second.stderr, second.stderr
+        assert {name: (out / name).read_bytes() for name in saved} == saved
+        assert first.poll() is None, "the second run disturbed the first"
+    finally:
+        first.send_signal(signal.SIGINT)
+        try:
+            first.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            first.kill()
+            first.communicate()
+    assert first.returncode == 130
