@@ -13,7 +13,7 @@ from typing import Any
 
 import zenoh
 
-from simreal.broker.zconfig import client_config
+from simreal.broker.zconfig import client_config, connect_endpoints
 from simreal.protocol import keys
 from simreal.protocol.messages import ProtocolError, decode_reply, request
 
@@ -45,6 +45,14 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
     """Open a client session, retrying until `deadline` (None: forever, or until `stop` is set). Waiting
     for ever, it says once after WAIT_NOTICE_S that it is still waiting: a worker started before its
     broker is normal, one pointed at a wrong address or port would otherwise wait in silence."""
+    # A configuration Zenoh refuses (an endpoint not of the form tcp/HOST:PORT) never opens, however long the
+    # wait: an error at once, not retried for ever as if the broker had not started yet.
+    try:
+        client_config(connect, zenoh_config)
+    except zenoh.ZError as exc:
+        where = ", ".join(connect_endpoints(connect))  # the argument, else $SIMREAL_CONNECT, else the default
+        raise BrokerError("config", f"Zenoh refuses the configuration to reach the broker at {where}: "
+                                    f"{_zenoh_message(exc)}") from None
     config_error = None
     delay = 0.05
     started, noticed = time.monotonic(), False
@@ -63,6 +71,13 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
             noticed = True
         time.sleep(delay)
         delay = min(delay * 1.5, 0.5)
+
+
+def _zenoh_message(error: Exception) -> str:
+    """The message inside a Zenoh configuration error (`Json5Err(Message { msg: "..." ...`), without the Rust
+    source locations."""
+    found = re.search(r'msg: "(.*?)(?: at \S+\.rs:\d+\.?)?"', str(error))
+    return found.group(1) if found else _plain(error)
 
 
 def _plain(error: Exception | None) -> str:

@@ -78,3 +78,18 @@ def test_a_malformed_endpoint_is_an_error_line(tmp_path):
     assert "Traceback" not in out.stderr, out.stderr
     last = out.stderr.strip().splitlines()[-1]
     assert last.startswith("error: ") and "not-an-endpoint" in last, out.stderr
+
+
+def test_an_endpoint_zenoh_refuses_is_an_error_at_once_not_a_wait_for_ever():
+    """`--connect bogus` (or $SIMREAL_CONNECT set so) can never open: workers retried it for ever, saying only
+    that no broker answered yet."""
+    env = {**os.environ, "SIMREAL_CONNECT": "nonsense"}
+    for args, kwargs, endpoint in [(("worker", "sim", "--connect", "bogus"), {}, "bogus"),
+                                   (("worker", "sim"), {"env": env}, "nonsense"),
+                                   (("status",), {"env": env}, "nonsense")]:
+        out = _run(*args, **kwargs)  # a worker that waited for ever would hit _run's timeout
+        assert out.returncode == 1, out
+        lines = out.stderr.strip().splitlines()
+        assert lines[-1].startswith(f"error: Zenoh refuses the configuration to reach the broker at {endpoint}: "
+                                    "Endpoints must be of the form"), out.stderr
+        assert ".rs:" not in out.stderr and "Traceback" not in out.stderr, out.stderr
