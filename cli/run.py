@@ -430,8 +430,9 @@ def _run_in(out: Path, study: Study, options: dict[str, Any], args: argparse.Nam
             err = RuntimeError(f"a process of this run died: {'; '.join(dead)} (see {logs}); then: {err}")
         print(f"error: {err}", file=sys.stderr)
         if started:
-            print(f"resume with: {resume_command(out, args.port)} (a real trial cut off is `interrupted`: "
-                  f"`simreal trials list --ledger {out / 'ledger.sqlite'}` shows it; retry or abandon it once "
+            print(f"resume with: {resume_command(out, args.port)} (a real trial cut off is `interrupted`, or "
+                  f"`failed` where the robot's link went first: `simreal trials list --ledger "
+                  f"{shlex.quote(str(out / 'ledger.sqlite'))}` shows it; retry or abandon an interrupted one once "
                   "the run is back)", file=sys.stderr)
         code = 1
     finally:
