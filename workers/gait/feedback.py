@@ -50,6 +50,16 @@ class PlaneConfig:
     i_half_life: float = 1.0  # s
     i_mean_n: int = 10
 
+    def __post_init__(self) -> None:
+        # a NaN here makes e NaN every cycle, and K_a e then NaN in every action (0 · NaN = NaN)
+        for name in ("expected_offset", "expected_mag", "expected_phase", "deadband_p", "deadband_d"):
+            v = getattr(self, name)
+            if not math.isfinite(v) or (name.startswith("deadband") and v < 0):
+                raise ValueError(f"{name} must be finite{' and ≥ 0' if name.startswith('deadband') else ''}, "
+                                 f"got {v!r}")
+        if not self.i_half_life >= 0:
+            raise ValueError(f"i_half_life must be ≥ 0 s, got {self.i_half_life!r}")
+
     def expected(self, phase: float) -> float:
         return self.expected_offset + self.expected_mag * math.sin(phase - self.expected_phase)
 
@@ -123,6 +133,8 @@ class GainMatrix:
             self.K[self._action(action), self._term(term)] += float(g)
         for action, v in (bias or {}).items():
             self.b[self._action(action)] = float(v)
+        if not (np.all(np.isfinite(self.K)) and np.all(np.isfinite(self.b))):
+            raise ValueError("gains and biases must be finite (a NaN or inf gain makes every action NaN)")
 
     @staticmethod
     def _action(name: str) -> int:
@@ -137,7 +149,19 @@ class GainMatrix:
         return E_INDEX[name]
 
     def activations(self, e: np.ndarray) -> np.ndarray:
-        return self.b + self.K @ np.asarray(e, dtype=float)
+        """u = b + K_a e; rows that overflow are evaluated as ±inf with the sign of the exact sum."""
+        e = np.asarray(e, dtype=float)
+        with np.errstate(over="ignore", invalid="ignore"):  # an overflow is handled below, not a warning
+            u = self.b + self.K @ e
+        if not np.all(np.isfinite(u)) and np.all(np.isfinite(e)):
+            # gains far beyond the bounds: two overflowing terms of opposite sign give inf − inf = NaN where
+            # the exact u_j is a huge finite number; u_j = c·(b_j/c + Σ_k (K_jk/c) e_k), c = max |K_j|, |b_j|,
+            # rounds it to ±inf with the right sign, which the action limits then clip like any large u_j
+            for j in np.flatnonzero(~np.isfinite(u)):
+                c = max(float(np.max(np.abs(self.K[j]))), abs(float(self.b[j])))
+                with np.errstate(over="ignore"):
+                    u[j] = c * (self.b[j] / c + (self.K[j] / c) @ e)
+        return u
 
     def actions(self, e: np.ndarray) -> CorrectiveActions:
         return CorrectiveActions.from_array(self.activations(e))

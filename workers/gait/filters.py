@@ -25,7 +25,7 @@ import numpy as np
 
 def smooth_deadband(x: np.ndarray | float, r: float) -> np.ndarray | float:
     """SD(x, r) as above, elementwise."""
-    if r < 0:
+    if not r >= 0:  # also NaN, which would make every output NaN
         raise ValueError(f"deadband radius must be ≥ 0, got {r}")
     if r == 0:
         return x
@@ -112,7 +112,7 @@ class ExpIntegrator:
     """I[n] = x[n] + a·I[n−1] with a = 0.5^(dt / half_life)."""
 
     def __init__(self, half_life: float, dt: float) -> None:
-        if half_life < 0:
+        if not half_life >= 0:  # also NaN: a = 0.5^NaN would make I NaN for ever
             raise ValueError(f"half-life must be ≥ 0, got {half_life}")
         self.a = 0.0 if half_life == 0 else 0.5 ** (dt / half_life)
         self.value = 0.0

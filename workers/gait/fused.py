@@ -10,6 +10,10 @@ For a unit quaternion q = (w, x, y, z) that rotates body → world, with R its r
 θ equals the ZYX Euler pitch; φ is *not* the Euler roll (it is the angle of the body's y axis to the
 horizontal plane). The asin arguments are clamped to [−1, 1] against rounding. Every function accepts
 any leading shape: q has shape (..., 4), the results have shape (...).
+
+q need not be normalized (it is, first: q / ‖q‖; a norm that overflows is taken of q / max|q_i|), but it
+must be finite: a NaN or inf component raises ValueError rather than passing for an orientation (the
+clamps would otherwise turn NaN into θ = φ = −π/2, "upside down", a fall the gains did not cause).
 """
 from __future__ import annotations
 
@@ -30,7 +34,14 @@ def _components(q: np.ndarray) -> tuple[np.ndarray, ...]:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
         raise ValueError(f"a quaternion (w, x, y, z) needs a last axis of length 4, got shape {q.shape}")
-    norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(q)):
+        raise ValueError("quaternion has a non-finite component (NaN or inf): no orientation")
+    with np.errstate(over="ignore"):  # an overflowing norm is handled just below
+        norm = np.linalg.norm(q, axis=-1, keepdims=True)
+    if not np.all(np.isfinite(norm)):  # finite components whose squares overflow: same direction, scaled down
+        big = np.max(np.abs(q), axis=-1, keepdims=True)
+        q = q / np.where(big > 0, big, 1.0)  # a zero row stays zero (and is refused below)
+        norm = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(norm < 1e-9):
         raise ValueError("zero quaternion has no orientation")
     q = q / norm
@@ -45,6 +56,12 @@ def _fused_scalar(q) -> FusedAngles:
     """One quaternion with math instead of numpy (the controller calls this every cycle)."""
     w, x, y, z = (float(v) for v in q)
     n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(n):  # NaN/inf somewhere, or finite components whose squares overflow
+        if not all(math.isfinite(v) for v in (w, x, y, z)):
+            raise ValueError("quaternion has a non-finite component (NaN or inf): no orientation")
+        big = max(abs(w), abs(x), abs(y), abs(z))
+        w, x, y, z = w / big, x / big, y / big, z / big
+        n = math.sqrt(w * w + x * x + y * y + z * z)
     if n < 1e-9:
         raise ValueError("zero quaternion has no orientation")
     w, x, y, z = w / n, x / n, y / n, z / n

@@ -95,6 +95,10 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.plane not in ("pitch", "roll"):
             raise ValueError(f"scenario {self.name!r}: plane must be 'pitch' or 'roll', got {self.plane!r}")
+        for par in self.parameters:  # a NaN or non-positive bound makes ν(x), and so every cost, NaN or meaningless
+            if not (np.isfinite(par.upper) and par.upper > 0 and np.isfinite(par.sign)):
+                raise ValueError(f"scenario {self.name!r}: parameter {par.name!r} needs a finite upper bound > 0 "
+                                 f"and a finite sign, got upper={par.upper!r}, sign={par.sign!r}")
         for name, limit in self.action_limits.items():
             if name not in ACTION_INDEX or not limit > 0:
                 raise ValueError(f"scenario {self.name!r}: bad action limit {name}={limit}")

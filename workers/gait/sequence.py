@@ -23,6 +23,11 @@ DEFAULT_ON_SPOT_S = 3.0
 DEFAULT_FORWARD_S = 7.0
 
 
+def _is_number(value: object) -> bool:
+    """An int or float, not a bool (True would pass for 1 s or 1 m/s: a flag put in the wrong key)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
 @dataclass(frozen=True)
 class WalkSequence:
     on_spot_s: float = DEFAULT_ON_SPOT_S
@@ -32,10 +37,10 @@ class WalkSequence:
     def __post_init__(self) -> None:
         for name in ("on_spot_s", "forward_s"):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and 0 <= value <= MAX_PHASE_S):
+            if not (_is_number(value) and math.isfinite(value) and 0 <= value <= MAX_PHASE_S):
                 raise ValueError(f"{name} must be a number of seconds in [0, {MAX_PHASE_S:g}], got {value!r}")
         speed = self.forward_speed
-        if not (isinstance(speed, (int, float)) and math.isfinite(speed) and abs(speed) <= MAX_SPEED):
+        if not (_is_number(speed) and math.isfinite(speed) and abs(speed) <= MAX_SPEED):
             raise ValueError(f"forward_speed must be a number of m/s in [−{MAX_SPEED:g}, {MAX_SPEED:g}], "
                              f"got {speed!r}")
         if self.duration <= 0:
