@@ -21,9 +21,10 @@ fall cost (`FallCost`):
     S_fall = F₀ + r·(T − t_f) + min(S_i(t_f), r·t_f)         ∈ [F₀, F₀ + r·T]
 
 i.e. a fixed offset F₀ plus the rest of the sequence "walked" at the worst rate r (rad), so an earlier
-fall costs more, and every fall costs at least F₀ (chosen above the stability of a completed walk,
-per scenario). The bound lets a
-GP model the cost; the fall flag travels with the result so that an optimizer can model falls apart.
+fall never costs less, and every fall costs at least F₀ (chosen above the stability of a completed walk,
+per scenario). In practice a fall costs the bound: a walk on its way to a fall accumulates S faster than
+r (measured on ankle2d: 11–13 per s against r = 6, so min(S_i(t_f), r·t_f) = r·t_f and S_fall = F₀ + r·T
+whatever t_f). The bound lets a GP model the cost; the fall flag travels with the result so that an optimizer can model falls apart.
 
 A fall is detected (`FallThresholds`) when |fused pitch| or |fused roll| exceeds its threshold, the
 fused-angle hemisphere flips, or the trunk height (where the plant knows it) drops below a minimum.
