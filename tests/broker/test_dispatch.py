@@ -298,12 +298,23 @@ def test_restore_gives_running_trials_a_fresh_lease_and_requeues_nothing():
     h.submit("t2")
     h.pull("w")
     studies = dict(h.d.studies)
-    trials = [type(t)(**{**t.__dict__, "attempts": [dict(a) for a in t.attempts]}) for t in h.d.trials.values()]
+
+    def copies():
+        return [type(t)(**{**t.__dict__, "attempts": [dict(a) for a in t.attempts]}) for t in h.d.trials.values()]
+
+    trials = copies()
     restored = Harness(lease=3.0)
     restored.d.load(studies, trials, restored.now)
     assert restored.d.trials["t1"].state == "running"
+    # the fresh lease is the lease plus 2 s for the workers to reconnect: the old deadline is not kept
+    restored.tick(4.9)
+    assert restored.d.trials["t1"].state == "running" and not restored.logs("lease_expired")
     assert restored.result("w", "t1", 1)["recorded"] is True  # the worker re-delivers after a restart
     assert restored.pull("w2")[1]["assignment"]["trial_id"] == "t2"
+    silent = Harness(lease=3.0)  # a worker that never comes back: the fresh lease expires as any other
+    silent.d.load(studies, copies(), silent.now)
+    silent.tick(5.1)
+    assert silent.logs("lease_expired") and silent.d.trials["t1"].state == "queued"
 
 
 def test_long_gone_workers_are_forgotten_but_present_ones_kept(h):
@@ -465,3 +476,26 @@ def test_pages_of_large_records_stay_under_the_payload_limit_and_the_cursor_lose
         h.result("w", f"t{k}", 1)
     _, done = h.req("finished", study="s")
     assert len(encode({"v": 1, **done})) < MAX_PAYLOAD and done["more"] and 0 < len(done["records"]) < 30
+
+
+def test_finished_since_a_time_gives_only_the_trials_finished_after_it_also_when_held(h):
+    for tid in ("t1", "t2", "t3", "t4"):
+        h.submit(tid)
+    h.pull("w")
+    h.result("w", "t1", 1)  # finished at 1000
+    h.now += 10.0
+    h.pull("w")
+    h.result("w", "t2", 1)  # finished at 1010
+    _, reply = h.req("finished", study="s", after=0, since=1005.0, wait=0.0)
+    assert [r["trial_id"] for r in reply["records"]] == ["t2"]
+    _, reply = h.req("finished", study="s", after=0, since=None, wait=0.0)
+    assert [r["trial_id"] for r in reply["records"]] == ["t1", "t2"]
+    handle, reply = h.req("finished", study="s", after=0, since=h.now + 5.0, wait=30.0)
+    assert reply is None  # held: nothing finished after `since` yet
+    h.pull("w")
+    h.result("w", "t3", 1)  # finished before `since`: the held poll waits on
+    assert h.reply(handle) is None
+    h.now += 10.0
+    h.pull("w")
+    h.result("w", "t4", 1)
+    assert [r["trial_id"] for r in h.reply(handle)["records"]] == ["t4"]

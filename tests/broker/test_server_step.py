@@ -6,7 +6,7 @@ import sqlite3
 
 import pytest
 
-from simreal.broker.events import Request, WorkerAlive
+from simreal.broker.events import Request, Tick, WorkerAlive
 from simreal.broker.ledger import Ledger, read_ledger
 from simreal.broker.server import Broker
 from simreal.protocol.messages import REQUESTS, validate
@@ -123,3 +123,24 @@ def test_a_failed_commit_answers_the_whole_batch_with_errors_and_rebuilds_the_st
     assert shell.replies[pull2.handle]["assignment"] == {**shell.replies[pull2.handle]["assignment"],
                                                          "trial_id": "kept", "attempt": 1}
     assert [(t.trial_id, t.state) for t in read_ledger(shell.path)[1]] == [("kept", "running")]
+
+
+def test_a_rebuild_after_a_refused_event_keeps_the_deadlines_of_the_leases_that_stand(shell):
+    # the ledger holds no deadline: a rebuild that gave each running trial a fresh lease would keep a trial
+    # whose worker is silent leased for longer after every refused event
+    shell.step(WorkerAlive("sim", "w", shell.now))
+    shell.step(_submit(shell, "first"))
+    pull = shell.request("next", worker="w", fidelity="sim")
+    shell.step(pull)
+    assert shell.replies[pull.handle]["assignment"]["trial_id"] == "first"
+    d = shell.broker.dispatch
+    deadline = d.leases["first"].deadline
+    assert deadline == pytest.approx(shell.now + 3.0)
+    shell.now += 2.0
+    bad = _submit(shell, "bad", meta={"x": b"\x00"})
+    shell.step(bad)
+    assert shell.replies[bad.handle]["code"] == "invalid"
+    assert d.leases["first"].deadline == deadline and d.workers["w"].current == "first"
+    shell.step(Tick(deadline + 0.1))
+    assert d.trials["first"].state == "queued" and "first" not in d.leases
+    assert [(t.trial_id, t.state) for t in read_ledger(shell.path)[1]] == [("first", "queued")]

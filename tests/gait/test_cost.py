@@ -43,6 +43,8 @@ def test_fall_cost_is_bounded_and_earlier_falls_cost_more():
     assert np.all(np.diff(costs) < 0)
     assert all(2.0 <= c <= fc.bound(T) for c in costs)
     assert fc(0.0, T, T) == pytest.approx(2.0)  # the least a fall can cost is F₀
+    # a fall time outside [0, T] (a clock past the sequence's end) is taken at the nearer end: still bounded
+    assert fc(0.5, T + 1.0, T) == pytest.approx(fc(0.5, T, T)) and fc(9.0, -1.0, T) == pytest.approx(fc.bound(T))
     assert walk_stability(0.7, False, T, T, fc) == 0.7
     assert walk_stability(0.7, True, 3.0, T, fc) == pytest.approx(fc(0.7, 3.0, T))
 
@@ -52,6 +54,8 @@ def test_fall_thresholds():
     assert th.fell(0.1, 0.1, True, 0.5) is None
     assert "pitch" in th.fell(-0.61, 0.0, True, 0.5)
     assert "roll" in th.fell(0.0, 0.51, True, None)
+    assert "pitch" in th.fell(0.61, 0.0, True, 0.5) and "roll" in th.fell(0.0, -0.51, True, 0.5)  # both ways
+    assert th.fell(-0.59, -0.49, True, 0.36) is None
     assert "height" in th.fell(0.0, 0.0, True, 0.3)
     assert th.fell(0.0, 0.0, True, None) is None  # the real robot has no height
     assert "hemisphere" in th.fell(0.0, 0.0, False, 0.5)

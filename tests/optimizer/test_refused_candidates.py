@@ -41,6 +41,9 @@ def test_a_refused_candidate_is_not_asked_again_and_raises_the_fall_probability_
     post = opt.gp.posterior()
     inside = opt.safety.contains(post, np.array([[x], [x + 0.07], [x - 0.07]]), opt._stood(), opt._refused_unit())
     assert not inside.any()
+    beyond = np.array([[x - 0.08]])  # just outside the ball, within a step of the walk at 0.45
+    assert opt.safety.contains(post, beyond, opt._stood(), None)[0]
+    assert opt.safety.contains(post, beyond, opt._stood(), opt._refused_unit())[0]
     nxt = opt.ask(fidelity="real", max_fall_probability=0.2)
     assert abs(float(nxt.x[0]) - x) > 0.075
 

@@ -122,6 +122,9 @@ def test_samples_near_the_anchors_lie_in_their_balls():
     assert u.shape == (500, 3) and np.all(dist <= 0.2 + 1e-12) and np.all((u >= 0) & (u <= 1))
     near_seed = np.linalg.norm(u - 0.5, axis=1) <= 0.2
     assert 150 < near_seed.sum() < 350  # both anchors are used
+    # uniform in each ball, not in its radius: in 3D an eighth of a ball's samples lie within half its radius
+    inner = np.linalg.norm(u[near_seed] - 0.5, axis=1) <= 0.1
+    assert 0.05 < inner.mean() < 0.25, inner.mean()
     seeded_only = SafeRealRegion(50.0, 2.0, seeds=np.array([[0.5, 0.5, 0.5]]))
     assert len(seeded_only.sample_near(np.random.default_rng(1), stood)) == 0
 

@@ -42,3 +42,12 @@ def test_min_real_trials_holds_the_entropy_stop_until_the_robot_has_walked_enoug
     assert t.should_stop(10, real_trials=0)  # the backstop is not held
     with pytest.raises(ValueError):
         EntropyTermination(min_real_trials=-1)
+
+
+def test_a_filtered_value_at_the_threshold_itself_does_not_stop():
+    # the rule is F_t < threshold, strictly: a value equal to it goes on
+    t = EntropyTermination(threshold=0.5, velocity=0.9, min_iterations=0, max_iterations=100)
+    assert t.update(0.5) == 0.5
+    assert not t.should_stop(3)
+    t.update(0.5 - 1e-12)
+    assert t.should_stop(4)

@@ -297,3 +297,56 @@ def test_an_unexpected_error_mid_walk_stops_safely_and_asks_for_a_reset(fake_rob
         worker.evaluate(broken)
     worker.on_ready()  # the robot moved and stopped somewhere: the operator must look before the next walk
     assert len(prompts) == 2 and "unexpected error" in prompts[-1] and "reset" in prompts[-1], prompts
+
+
+class _SometimesCorrupting(LoopbackTransport):
+    """Flips the last byte of the replies to every other request that has replies, once armed."""
+
+    def __init__(self, robot) -> None:
+        super().__init__(robot)
+        self.armed = False
+        self.answered = 0
+
+    def write(self, data: bytes) -> int:
+        before = len(self._rx)
+        n = super().write(data)
+        if self.armed and len(self._rx) > before:
+            self.answered += 1
+            if self.answered % 2:
+                self._rx[-1] ^= 0xFF
+        return n
+
+
+def test_checksum_errors_that_are_not_consecutive_do_not_halt_the_trial():
+    """The watchdog counts consecutive bad cycles: a line that garbles every other cycle's last status walks
+    on (each servo answers at least every 20 ms), where five bad cycles in a row halt it (above)."""
+    robot = build_robot("simple")
+    transport = _SometimesCorrupting(robot)
+    plant = SerialPlant(Cm730Driver(transport, timeout=0.001), safe_state="torque-off", clock=EmulatedClock(robot),
+                        start_pose=np.zeros(N_JOINTS), ramp_s=0.05, settle_s=0.05)
+    plant.reset()
+    seen = plant.driver.checksum_errors
+    transport.armed = True
+    for _ in range(50):
+        plant.write(JointCommand(np.zeros(N_JOINTS)))
+        plant.read()
+    assert plant.driver.checksum_errors - seen >= 20  # the errors were there, ≈ one every other cycle
+    assert not plant.stopped
+
+
+@pytest.mark.parametrize("alarm", [0x20, 0x04, 0x01], ids=["overload", "overheating", "input-voltage"])
+def test_a_servo_reporting_hardware_trouble_mid_walk_halts_the_trial(alarm):
+    robot = build_robot("simple")
+    plant = SerialPlant(Cm730Driver(LoopbackTransport(robot), timeout=0.001), safe_state="torque-off",
+                        clock=EmulatedClock(robot), start_pose=np.zeros(N_JOINTS), ramp_s=0.05, settle_s=0.05)
+    plant.reset()
+    for _ in range(5):
+        plant.write(JointCommand(np.zeros(N_JOINTS)))
+        plant.read()
+    robot.bus.servo(13).alarm = alarm  # from now on every status of servo 13 carries the alarm bit
+    with pytest.raises(PlantFault, match="servo 13"):
+        for _ in range(5):
+            plant.write(JointCommand(np.zeros(N_JOINTS)))
+            plant.read()
+    assert plant.stopped
+    assert not any(robot.bus.servo(sid).torque_enabled for sid in range(1, 21))  # torque off: the safe state
