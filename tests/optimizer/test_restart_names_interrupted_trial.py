@@ -8,22 +8,10 @@ from __future__ import annotations
 
 import logging
 
+from ledger_stand_in import LedgerStandIn
 from simreal.optimizer.daemon import OptimizerDaemon
 from simreal.protocol.records import TrialRecord
 from simreal.studies import load_study
-
-
-class _Ledger:
-    """The two calls `rebuild` makes, over a fixed list of records."""
-
-    def __init__(self, records: list[TrialRecord]) -> None:
-        self.records = records
-
-    def create_study(self, name: str, spec: dict) -> bool:
-        return False
-
-    def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
-        return [r for r in self.records if state in (None, r.state)]
 
 
 def _record(trial_id: str, fidelity: str, state: str, x1: float, seq: int, cost: float | None = None) -> TrialRecord:
@@ -38,7 +26,7 @@ def _record(trial_id: str, fidelity: str, state: str, x1: float, seq: int, cost:
 def test_a_restarted_daemon_names_the_interrupted_trial_it_waits_for(caplog) -> None:
     records = [_record("sim-done", "sim", "done", 0.2, 1, cost=3.0),
                _record("walk-stopped", "real", "interrupted", 0.7, 2)]
-    daemon = OptimizerDaemon(load_study("forrester"), _Ledger(records))
+    daemon = OptimizerDaemon(load_study("forrester"), LedgerStandIn(records))
     with caplog.at_level(logging.WARNING, logger="simreal.optimizer.daemon"):
         daemon.rebuild()
     assert "walk-stopped" in daemon._pending  # the robot's slot stays taken: nothing re-runs it

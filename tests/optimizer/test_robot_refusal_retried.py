@@ -10,22 +10,10 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from ledger_stand_in import LedgerStandIn
 from simreal.optimizer.daemon import OptimizerDaemon
 from simreal.protocol.records import REFUSED_PREFIX, TrialRecord
 from simreal.studies import load_study
-
-
-class _Ledger:
-    """The calls `rebuild` and `take_in_flight` make, over a list of records that the test changes."""
-
-    def __init__(self, records: list[TrialRecord]) -> None:
-        self.records = records
-
-    def create_study(self, name: str, spec: dict) -> bool:
-        return False
-
-    def trials(self, study: str | None = None, state: str | None = None) -> list[TrialRecord]:
-        return [r for r in self.records if state in (None, r.state)]
 
 
 def _refused(trial_id: str, x1: float, seq: int) -> TrialRecord:
@@ -39,7 +27,7 @@ def _refused(trial_id: str, x1: float, seq: int) -> TrialRecord:
 def test_a_robot_refusal_the_operator_retried_is_no_longer_kept_out_and_a_restart_agrees() -> None:
     study = load_study("forrester")
     refused = _refused("walk-1", 0.9, 1)
-    ledger = _Ledger([refused])
+    ledger = LedgerStandIn([refused])
     daemon = OptimizerDaemon(study, ledger)
     daemon.rebuild()
     assert len(daemon.opt.refused) == 1  # kept out while refused
