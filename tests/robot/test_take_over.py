@@ -93,6 +93,19 @@ def _stand_up(fake, rewrite) -> tuple[SerialPlant, LineProxy]:
     return plant, proxy
 
 
+def _refused_before_any_goal(fake, rewrite, reason: str) -> None:
+    """The stand-up fails with `reason` (a regex), no goal reached servo SID, and the robot is in its safe state."""
+    plant, proxy = _stand_up(fake, rewrite)
+    try:
+        with pytest.raises(PlantFault, match=reason):
+            plant.reset()
+    finally:
+        plant.close()
+        proxy.close()
+    assert proxy.goals(SID) == []
+    assert plant.safe_state_reached
+
+
 @pytest.mark.parametrize("bad", [0, 0xFFFF])  # bit 11 of 2048 flipped; a value no MX in joint mode reads
 def test_one_corrupted_position_at_the_take_over_is_not_a_servos_first_goal(fake_robot_factory, bad):
     fake = fake_robot_factory("--backend", "simple")
@@ -107,29 +120,15 @@ def test_one_corrupted_position_at_the_take_over_is_not_a_servos_first_goal(fake
 
 
 def test_a_servo_reading_beyond_one_turn_is_never_taken_over(fake_robot_factory):
-    fake = fake_robot_factory("--backend", "simple")
-    plant, proxy = _stand_up(fake, _positions(lambda k, true: 5000))  # multi-turn mode: steady, but no position
-    try:
-        with pytest.raises(PlantFault, match=f"no valid status from servo {SID}"):
-            plant.reset()
-    finally:
-        plant.close()
-        proxy.close()
-    assert proxy.goals(SID) == []  # a goal clipped to 4095 would have driven it half a turn
-    assert plant.safe_state_reached
+    # multi-turn mode: steady, but no position; a goal clipped to 4095 would have driven it half a turn
+    _refused_before_any_goal(fake_robot_factory("--backend", "simple"), _positions(lambda k, true: 5000),
+                             f"no valid status from servo {SID}")
 
 
 def test_positions_that_keep_jumping_stop_the_stand_up_before_any_goal(fake_robot_factory):
-    fake = fake_robot_factory("--backend", "simple")
-    plant, proxy = _stand_up(fake, _positions(lambda k, true: 500 + k * 700 % 3000))  # none like the last
-    try:
-        with pytest.raises(PlantFault, match=f"servo {SID}'s position does not settle"):
-            plant.reset()
-    finally:
-        plant.close()
-        proxy.close()
-    assert proxy.goals(SID) == []
-    assert plant.safe_state_reached
+    _refused_before_any_goal(fake_robot_factory("--backend", "simple"),
+                             _positions(lambda k, true: 500 + k * 700 % 3000),  # none like the last
+                             f"servo {SID}'s position does not settle")
 
 
 @pytest.mark.parametrize("counts", [0, 32767])  # a dead sensor; one stuck at full scale (+4 g)
@@ -148,13 +147,5 @@ def test_an_accelerometer_that_does_not_read_gravity_stops_the_stand_up_before_a
         block[z:z + 2] = m.encode(counts)
         return p1.build_packet(packet.id, packet.code, bytes(block))
 
-    fake = fake_robot_factory("--backend", "simple")
-    plant, proxy = _stand_up(fake, rewrite)
-    try:
-        with pytest.raises(PlantFault, match=r"accelerometer reads \|a\| = [0-9.]+ m/s² while the robot is held"):
-            plant.reset()
-    finally:
-        plant.close()
-        proxy.close()
-    assert proxy.goals(SID) == []
-    assert plant.safe_state_reached
+    _refused_before_any_goal(fake_robot_factory("--backend", "simple"), rewrite,
+                             r"accelerometer reads \|a\| = [0-9.]+ m/s² while the robot is held")
