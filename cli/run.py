@@ -307,6 +307,7 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
             # the emulated robot walks what the study searches: its limits are the study's bounds (a real
             # robot's worker keeps the scenario's box unless its operator sets --limit)
             limits = [f"--limit={n}={lo!r}:{hi!r}" for n, (lo, hi) in study.bounds.items()]
+            limits += _walk_limits(task)
             procs.start("robot", "robot", ["worker", "robot", "--port", str(link), "--connect", connect,
                                            "--no-confirm", "--name", "robot", *limits])
     expected = (args.sim_workers if sim_on else 0) + int(real_on)
@@ -317,6 +318,17 @@ def start_roles(study: Study, args: argparse.Namespace, out: Path, procs: Proces
 
     with Client(connect, timeout=30.0) as client:
         wait_workers(client, expected, timeout=90.0, stop=stop_or_died)
+
+
+def _walk_limits(task: dict) -> list[str]:
+    """The emulated robot's --max-walk-s and --max-distance-m: the study's walk where it is longer or
+    farther than a robot worker's defaults (a lab's robot keeps its operator's limits)."""
+    from simreal.workers.gait.scenarios import get_scenario
+    from simreal.workers.robot.limits import MAX_DISTANCE_M, MAX_WALK_S
+
+    walk = get_scenario(task["scenario"]).with_sequence(**task.get("sequence", {})).sequence
+    distance = abs(walk.forward_speed) * walk.forward_s
+    return [f"--max-walk-s={max(MAX_WALK_S, walk.duration)!r}", f"--max-distance-m={max(MAX_DISTANCE_M, distance)!r}"]
 
 
 def run(args: argparse.Namespace) -> int:

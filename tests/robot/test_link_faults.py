@@ -204,7 +204,8 @@ def test_the_crouch_after_a_stop_runs_at_the_walks_real_time_priority(fake_robot
     assert policies and all(p == os.SCHED_FIFO for p in policies), policies
 
 
-@pytest.mark.parametrize("flag, value", [("--baud", "0"), ("--baud", "-9600"), ("--max-trials", "0")])
+@pytest.mark.parametrize("flag, value", [("--baud", "0"), ("--baud", "-9600"), ("--max-trials", "0"),
+                                         ("--max-walk-s", "nan"), ("--max-distance-m", "0")])
 def test_the_robot_worker_command_refuses_a_bad_number(tmp_path, flag, value):
     """--baud 0 is the tty's hang-up (B0), a negative baud failed every trial at the port, --max-trials 0
     served nothing: each an error at start, before the worker waits for a broker (nothing listens here)."""

@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from simreal.broker.worker_loop import TrialContext, TrialFailed
+from simreal.protocol.records import REFUSED_PREFIX
 from simreal.workers.gait.joints import N_JOINTS
 from simreal.workers.gait.plant import JointCommand
 from simreal.workers.robot.direct import EmulatedClock, LoopbackTransport
 from simreal.workers.robot.driver import Cm730Driver
 from simreal.workers.robot.emulated import build_robot
+from simreal.workers.robot.limits import WalkLimits
 from simreal.workers.robot.serial_plant import PlantFault, SerialPlant
 from simreal.workers.robot.worker import RobotWorker
 
@@ -350,3 +352,32 @@ def test_a_servo_reporting_hardware_trouble_mid_walk_halts_the_trial(alarm):
             plant.read()
     assert plant.stopped
     assert not any(robot.bus.servo(sid).torque_enabled for sid in range(1, 21))  # torque off: the safe state
+
+
+@pytest.mark.parametrize("sequence, limits, match", [
+    ({"on_spot_s": 40.0, "forward_s": 1.0}, WalkLimits(), r"takes 41 s, more than this robot's --max-walk-s 30"),
+    ({"on_spot_s": 1.0, "forward_s": 20.0}, WalkLimits(), r"goes 6 m forward \(0.3 m/s for 20 s\), more than "
+                                                          r"this robot's --max-distance-m 3"),
+    ({"on_spot_s": 3.0, "forward_s": 7.0}, WalkLimits(max_walk_s=9.5), r"takes 10 s"),  # the paper's walk, a
+    ({"on_spot_s": 3.0, "forward_s": 7.0}, WalkLimits(max_distance_m=2.0), r"goes 2.1 m forward"),  # tighter lab
+])
+def test_a_walk_longer_or_farther_than_the_robots_limits_is_failed_before_anything_moves(fake_robot_factory,
+                                                                                         sequence, limits, match):
+    """The study's task sets the walk (up to 300 s per phase): the robot PC bounds it, as it bounds the gains.
+    Not a refusal of the gains (the safe set would keep good gains out): a failure, and no reset asked."""
+    fake = fake_robot_factory("--backend", "simple")
+    worker = RobotWorker(str(fake.link), confirm=False, walk_limits=limits)
+    ctx = _walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.05}, **sequence)
+    with pytest.raises(TrialFailed, match=match) as caught:
+        worker.evaluate(ctx)
+    assert "the robot did not move" in str(caught.value) and not str(caught.value).startswith(REFUSED_PREFIX)
+    out = fake.stop()
+    assert re.search(r"\b0 requests\b", out), out  # not one packet arrived at the bus
+    assert worker.needs_reset is None
+
+
+def test_the_papers_walk_is_within_the_default_walk_limits():
+    from simreal.workers.gait.scenarios import get_scenario
+
+    for name in ("ankle2d", "arm_ankle4d"):
+        assert WalkLimits().problem(get_scenario(name).sequence) is None

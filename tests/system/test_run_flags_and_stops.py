@@ -128,3 +128,22 @@ def test_a_second_run_on_a_folder_in_use_is_refused_before_it_writes_anything(tm
             first.kill()
             first.communicate()
     assert first.returncode == 130
+
+
+def test_the_emulated_robot_walks_the_studys_walk_however_long():
+    """A robot worker refuses walks past its --max-walk-s and --max-distance-m (30 s, 3 m by default); the
+    emulated robot of `simreal run` is given the study's walk where that is longer, as it is given the study's
+    bounds, so that `--set task.sequence.forward_s=20` is walked, not failed trial after trial."""
+    from simreal.cli.run import _walk_limits
+    from simreal.workers.gait.scenarios import get_scenario
+    from simreal.workers.robot.cli import add_arguments
+    from simreal.workers.robot.limits import WalkLimits
+
+    for changes in ({}, {"forward_s": 20.0}, {"on_spot_s": 40.0, "forward_speed": -0.5}):
+        task = {"kind": "gait", "scenario": "ankle2d", "sequence": changes}
+        parser = argparse.ArgumentParser()
+        add_arguments(parser)
+        args = parser.parse_args(["--port", "x", *_walk_limits(task)])
+        limits = WalkLimits(args.max_walk_s, args.max_distance_m)
+        assert limits.problem(get_scenario("ankle2d").with_sequence(**changes).sequence) is None
+        assert args.max_walk_s >= 30.0 and args.max_distance_m >= 3.0

@@ -9,6 +9,7 @@ import sys
 
 from simreal.broker.common_cli import add_endpoint
 from simreal.workers.robot import registers as reg
+from simreal.workers.robot.limits import MAX_DISTANCE_M, MAX_WALK_S
 from simreal.workers.robot.serial_plant import SAFE_STATES
 
 
@@ -28,6 +29,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--limit", action="append", default=[], metavar="NAME=LO:HI",
                         help="this robot's limit for a gain (repeatable); a real trial outside it is refused "
                         "before anything moves, whatever the study's bounds (default: the scenario's box)")
+    parser.add_argument("--max-walk-s", type=float, default=MAX_WALK_S, metavar="S",
+                        help=f"the longest walk a study may ask of this robot (default {MAX_WALK_S:g} s)")
+    parser.add_argument("--max-distance-m", type=float, default=MAX_DISTANCE_M, metavar="M",
+                        help=f"the farthest forward walk a study may ask (default {MAX_DISTANCE_M:g} m)")
     parser.add_argument("--name", help="worker name (default real-<host>-<pid>)")
     parser.add_argument("--max-trials", type=int, help="exit after this many trials")
     parser.add_argument("--log-level", default="WARNING")
@@ -45,7 +50,7 @@ def port_problem(port: str) -> str | None:
 
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.worker_loop import WorkerRefused, serve
-    from simreal.workers.robot.limits import describe, parse_limit
+    from simreal.workers.robot.limits import WalkLimits, describe, parse_limit
     from simreal.workers.robot.realtime import BACKGROUND_PRIORITY, enter_realtime
     from simreal.workers.robot.worker import RobotWorker
 
@@ -61,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         limits = dict(parse_limit(text) for text in args.limit)
+        walk_limits = WalkLimits(args.max_walk_s, args.max_distance_m)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -70,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     worker = RobotWorker(args.port, args.baud, confirm=not args.no_confirm, safe_state=args.safe_state,
                          cm_map=reg.CM730_MAPS[args.cm730], say=lambda m: print(m, flush=True),
-                         realtime=not args.no_realtime, limits=limits)
+                         realtime=not args.no_realtime, limits=limits, walk_limits=walk_limits)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda signum, frame: worker.on_signal(signum))
     if not args.no_realtime:
@@ -81,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
         # real trials of `simreal run` with 2 sim workers.
         enter_realtime(BACKGROUND_PRIORITY)
     print(f"robot worker on {args.port} (safe state {args.safe_state}"
-          f"{', no confirmation' if args.no_confirm else ''}; {describe(limits)})", flush=True)
+          f"{', no confirmation' if args.no_confirm else ''}; {describe(limits)}; {walk_limits.describe()})",
+          flush=True)
     try:
         serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config,
               worker_name=args.name, on_ready=worker.on_ready, stop=worker.stop, max_trials=args.max_trials)

@@ -6,10 +6,47 @@ each parameter must lie inside the study's bounds (the broker checks those too) 
 robot's limit, which is the scenario's box [0, x_max] unless the operator set it with
 `simreal worker robot --limit NAME=LO:HI`. Anything outside is refused before the port is opened
 (`real_trial.check_bounds` with these limits, as with the study's bounds).
+
+The study's task sets the walk too (a `[task.sequence]` may ask up to 300 s per phase at up to 2 m/s, the
+gait clipping the speed to what it sustains): the robot PC bounds that as well (`WalkLimits`, the worker's
+`--max-walk-s` and `--max-distance-m`), by the floor space and the time the lab has, before the port is opened.
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+
+MAX_WALK_S = 30.0  # the paper's walk takes 10 s (3 on the spot, 7 forward)
+MAX_DISTANCE_M = 3.0  # the paper's walk goes 2.1 m forward (0.3 m/s for 7 s)
+
+
+@dataclass(frozen=True)
+class WalkLimits:
+    """How long and how far this robot may walk in one real trial."""
+
+    max_walk_s: float = MAX_WALK_S
+    max_distance_m: float = MAX_DISTANCE_M
+
+    def __post_init__(self) -> None:
+        for name in ("max_walk_s", "max_distance_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"--{name.replace('_', '-')} must be a finite number > 0, got {value!r}")
+
+    def problem(self, sequence) -> str | None:
+        """Why this robot does not walk `sequence` (a WalkSequence), or None. The distance is the commanded
+        |forward_speed| · forward_s, an upper bound of what the gait walks (it clips the speed)."""
+        distance = abs(sequence.forward_speed) * sequence.forward_s
+        if sequence.duration > self.max_walk_s:
+            return (f"the study's walk takes {sequence.duration:g} s, more than this robot's "
+                    f"--max-walk-s {self.max_walk_s:g}")
+        if distance > self.max_distance_m:
+            return (f"the study's walk goes {distance:g} m forward ({sequence.forward_speed:g} m/s for "
+                    f"{sequence.forward_s:g} s), more than this robot's --max-distance-m {self.max_distance_m:g}")
+        return None
+
+    def describe(self) -> str:
+        return f"walks of at most {self.max_walk_s:g} s and {self.max_distance_m:g} m"
 
 
 def parse_limit(text: str) -> tuple[str, tuple[float, float]]:

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 from simreal.protocol.records import REFUSED_PREFIX
 from simreal.workers.robot import registers as reg
-from simreal.workers.robot.limits import LIMIT, robot_limits
+from simreal.workers.robot.limits import LIMIT, WalkLimits, robot_limits
 from simreal.workers.robot.real_trial import ParamsRefused, PlantFault, PlantInterrupted, check_bounds, walk_real
 
 
@@ -30,10 +30,12 @@ class RobotWorker:
     def __init__(self, port: str, baud: int = 1_000_000, confirm: bool = True, safe_state: str = "crouch",
                  cm_map: reg.Cm730Map = reg.CUSTOM_CM730, input_fn: Callable[[str], str] = input,
                  say: Callable[[str], None] = print, stop: threading.Event | None = None,
-                 realtime: bool = True, limits: dict[str, tuple[float, float]] | None = None) -> None:
+                 realtime: bool = True, limits: dict[str, tuple[float, float]] | None = None,
+                 walk_limits: WalkLimits = WalkLimits()) -> None:
         self.port, self.baud, self.confirm, self.safe_state, self.cm_map = port, baud, confirm, safe_state, cm_map
         self.input_fn, self.say, self.realtime = input_fn, say, realtime
         self.limits = dict(limits or {})  # the operator's --limit; other parameters: the scenario's box
+        self.walk_limits = walk_limits  # the operator's --max-walk-s and --max-distance-m
         self.stop = stop or threading.Event()
         self.interrupt = threading.Event()  # set by a signal during a trial
         self.interrupt_reason = "interrupted"
@@ -91,6 +93,9 @@ class RobotWorker:
             params = check_bounds(params, limits, LIMIT)
         except (ParamsRefused, ValueError) as exc:
             raise TrialFailed(f"{REFUSED_PREFIX}{exc}") from None
+        too_far = self.walk_limits.problem(scenario.sequence)
+        if too_far is not None:  # the study's walk, not these gains: failed (not refused), nothing moved
+            raise TrialFailed(f"{too_far}; the robot did not move")
         stop_walk = _Either(self.interrupt, ctx.cancelled)
         self.in_trial = True  # from here a signal interrupts the walk (on_signal); before, it set only `stop`:
         if self.stop.is_set():  # nothing has moved, so the trial goes back to the queue, not to an operator
