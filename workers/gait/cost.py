@@ -24,7 +24,8 @@ i.e. a fixed offset F₀ plus the rest of the sequence "walked" at the worst rat
 fall never costs less, and every fall costs at least F₀ (chosen above the stability of a completed walk,
 per scenario). In practice a fall costs the bound: a walk on its way to a fall accumulates S faster than
 r (measured on ankle2d: 11–13 per s against r = 6, so min(S_i(t_f), r·t_f) = r·t_f and S_fall = F₀ + r·T
-whatever t_f). The bound lets a GP model the cost; the fall flag travels with the result so that an optimizer can model falls apart.
+whatever t_f). The bound lets a GP model the cost; the fall flag travels with the result so that an
+optimizer can model falls apart.
 
 A fall is detected (`FallThresholds`) when |fused pitch| or |fused roll| exceeds its threshold, the
 fused-angle hemisphere flips, or the trunk height (where the plant knows it) drops below a minimum.
