@@ -80,10 +80,10 @@ def _show(r: TrialRecord) -> str:
     return "\n".join(lines)
 
 
-def strict_json(value: object, indent: int | None = 1) -> str:
+def strict_json(value: object) -> str:
     """JSON that strict parsers (jq, JavaScript) take: a non-finite float, which the free-form maps
     `components` and `meta` may hold, is null (Python's json writes NaN and Infinity, which they refuse)."""
-    return json.dumps(_finite(value), indent=indent, allow_nan=False)
+    return json.dumps(_finite(value), indent=1, allow_nan=False)
 
 
 def _finite(value: object) -> object:

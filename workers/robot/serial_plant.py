@@ -332,21 +332,19 @@ class SerialPlant:
                     p1.raise_for_status(device_id, error)
                 except p1.ServoError as exc:
                     self._fault(str(exc))
+        if reading.imu_block is None:
+            self.stats.missing_imu += 1
+        if now - self._last_imu >= self.imu_timeout_s - 1e-9:
+            # With a packet in hand, the loop itself stalled (a starved or stopped process: Ctrl-Z): it walked
+            # blind that long, and the attitude filter, which integrates one period per reading, missed that.
+            stalled = "" if reading.imu_block is None else " (the 100 Hz loop was stalled)"
+            self._fault(f"watchdog: no valid IMU packet from the CM730 for {(now - self._last_imu) * 1e3:.0f} "
+                        f"ms{stalled}")
         if reading.imu_block is not None:
-            if now - self._last_imu >= self.imu_timeout_s - 1e-9:
-                # the loop itself stalled (a starved or stopped process: Ctrl-Z): it walked blind that long,
-                # and the attitude filter, which integrates one period per reading, missed that rotation
-                self._fault(f"watchdog: no valid IMU packet from the CM730 for {(now - self._last_imu) * 1e3:.0f} "
-                            "ms (the 100 Hz loop was stalled)")
             self._last_imu = now
             acc = self.driver.map.acc_from_block(reading.imu_block)
             gyro = self.driver.map.gyro_from_block(reading.imu_block)
             self.filter.update(gyro, acc, CONTROL_DT)
-        else:
-            self.stats.missing_imu += 1
-            if now - self._last_imu >= self.imu_timeout_s - 1e-9:
-                self._fault(f"watchdog: no valid IMU packet from the CM730 for "
-                            f"{(now - self._last_imu) * 1e3:.0f} ms")
         if reading.positions:
             ticks = np.array([reading.positions.get(sid, -1) for sid in self.driver.servo_ids])
             fresh = ticks >= 0  # a servo that did not answer keeps its last position
