@@ -37,6 +37,11 @@ HYPERPARAMETER_MODES = ("fixed", "fit", "fit_lengthscales")
 MAX_REPRESENTERS = 400
 
 
+# |y| at most: no cost of a real task comes near, and told ±1e300 the GP's posterior overflows to inf (the wire's
+# simreal.protocol.messages.MAX_ABS_COST is the same bound).
+MAX_ABS_Y = 1e15
+
+
 class NoFeasiblePoint(RuntimeError):
     """No point satisfies the constraints of an ask (e.g. every real candidate is predicted to fall)."""
 
@@ -243,6 +248,8 @@ class MultiFidelityEntropySearch:
             raise ValueError(f"y must be a real number, got {y!r}")
         if not math.isfinite(float(y)):
             raise ValueError(f"y must be finite, got {y!r} (tell a fall as its bounded cost)")
+        if abs(float(y)) > MAX_ABS_Y:
+            raise ValueError(f"|y| must be at most {MAX_ABS_Y:g}, got {y!r}: the GP's posterior overflows (by ±1e300)")
         i = self._find_pending(u, fidelity)
         if i is not None:
             del self._pending[i]

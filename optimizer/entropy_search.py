@@ -28,6 +28,10 @@ from .gp import Posterior
 from .representers import log_expected_improvement, sample_representers
 
 _CHUNK = 256
+# |s_k| above this puts log p'_k below log p_k − 5e7 + 2.5e4: p'_k is 0 beside any representer of moderate slope,
+# clipped or not, and s² stays finite in float32 (a cost of 1e20 told to a GP with σ ≈ 25 gave s ≈ 1e19, s² = inf, ΔH = NaN: no candidate had a finite
+# gain, and the study could not go on).
+_MAX_SLOPE = 1e4
 
 
 def _psd(sigma: np.ndarray, rel_floor: float = 1e-9) -> np.ndarray:
@@ -107,7 +111,7 @@ class EntropySearch:
         The (C, T, N) tensor is float32: 3× faster exp/log, and its rounding (~1e-7 · H) is far below
         the ΔH differences that decide anything (the termination threshold is 1e-3 by default).
         """
-        s = s.astype(np.float32)
+        s = np.clip(s, -_MAX_SLOPE, _MAX_SLOPE).astype(np.float32)
         base = self._logp32[None, :] - 0.5 * s * s  # (C, N)
         lp = base[:, None, :] + s[:, None, :] * self._omega32[None, :, None]  # (C, T, N)
         lp -= lp.max(axis=2, keepdims=True)

@@ -38,6 +38,9 @@ FINISHED_STATES = frozenset({"done", "failed", "interrupted", "abandoned"})
 PARAM_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.]{0,63}\Z")  # \Z: `$` would take a final newline
 MAX_PARAMS = 64
 MAX_COSTS = 100_000
+# A trial's cost, at most in magnitude: the optimizer's GP (σ of order the costs' spread) is told it as it is, and
+# a cost of ±1e300 overflows its posterior to inf. No cost of a real task comes near; a larger one is a bug.
+MAX_ABS_COST = 1e15
 # Free-form maps: levels of maps and lists (the map's own counted), values in all, and size as JSON
 MAX_DEPTH = 32
 MAX_VALUES = 10_000
@@ -102,9 +105,15 @@ def number(lo: float = -math.inf, hi: float = math.inf) -> Check:
         if not math.isfinite(value):
             raise ProtocolError(f"{path}: {value} is not finite")
         if not lo <= value <= hi:
-            raise ProtocolError(f"{path}: {value} is outside [{lo}, {hi}]")
+            raise ProtocolError(f"{path}: {_short(value)} is outside [{_short(lo)}, {_short(hi)}]")
         return value
     return check
+
+
+def _short(value: float) -> str:
+    """1e+15 rather than 1000000000000000.0, but every digit where %g would round some away."""
+    text = f"{value:g}"
+    return text if float(text) == value else repr(value)
 
 
 def boolean(path: str, value: Any) -> bool:
@@ -134,12 +143,13 @@ def float_map(path: str, value: Any) -> dict[str, float]:
     return out
 
 
-def float_list(path: str, value: Any) -> list[float]:
+def cost_list(path: str, value: Any) -> list[float]:
+    """A trial's per-repeat costs: finite, within ±MAX_ABS_COST."""
     if not isinstance(value, list):
         raise ProtocolError(f"{path}: expected a list, got {_type_name(value)}")
     if len(value) > MAX_COSTS:
         raise ProtocolError(f"{path}: {len(value)} entries exceed {MAX_COSTS}")
-    check = number()
+    check = number(-MAX_ABS_COST, MAX_ABS_COST)
     return [check(f"{path}[{i}]", item) for i, item in enumerate(value)]
 
 
@@ -224,8 +234,8 @@ REQUESTS: dict[str, dict[str, tuple[Check, Any]]] = {
     },
     "result": {
         **_WORKER, "trial_id": (name, REQUIRED), "attempt": (_ATTEMPT, REQUIRED),
-        "cost": (number(), REQUIRED), "costs": (float_list, REQUIRED), "fell": (boolean, False),
-        "components": (float_map, {}), "duration": (number(0.0), 0.0),
+        "cost": (number(-MAX_ABS_COST, MAX_ABS_COST), REQUIRED), "costs": (cost_list, REQUIRED),
+        "fell": (boolean, False), "components": (float_map, {}), "duration": (number(0.0), 0.0),
     },
     "failure": {
         **_WORKER, "trial_id": (name, REQUIRED), "attempt": (_ATTEMPT, REQUIRED),

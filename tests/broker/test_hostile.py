@@ -59,6 +59,7 @@ def test_hostile_messages_get_error_replies_and_change_nothing(cluster):
         ("simreal/rpc/result", pack(**{**result, "cost": math.nan}), "invalid", "not finite"),
         ("simreal/rpc/result", pack(**{**result, "cost": math.inf}), "invalid", "not finite"),
         ("simreal/rpc/result", pack(**{**result, "costs": [math.nan]}), "invalid", "not finite"),
+        ("simreal/rpc/result", pack(**{**result, "cost": 1e20}), "invalid", "1e+20 is outside [-1e+15, 1e+15]"),
         ("simreal/rpc/submit", pack(study="ghost", fidelity="sim", params={"x1": 0.5}, trial_id="g"),
          "unknown_study", "unknown study 'ghost'"),
         ("simreal/rpc/result", pack(**{**result, "trial_id": "ghost"}), "unknown_trial", "unknown trial 'ghost'"),

@@ -89,13 +89,24 @@ def test_same_seed_and_tells_give_the_same_asks_and_replay_restores_state():
     assert not np.array_equal(c.ask().x, s1.x)
 
 
-@pytest.mark.parametrize("y", [math.nan, math.inf, -math.inf, "1.0", None, True])
+@pytest.mark.parametrize("y", [math.nan, math.inf, -math.inf, "1.0", None, True, 1.1e15, -1e300])
 def test_tell_refuses_bad_values_and_loses_nothing(y):
     opt = _opt()
     opt.tell([0.0, 5.0], "sim", 1.0)
     with pytest.raises(ValueError):
         opt.tell([0.0, 5.0], "sim", y)
     assert len(opt.told) == 1 and len(opt.gp) == 1
+
+
+def test_a_cost_at_the_bound_is_told_and_the_next_ask_is_inside_the_bounds():
+    opt = _opt()
+    for x, fid, y in _tells(6):
+        opt.tell(x, fid, y)
+    opt.tell([0.0, 5.0], "real", -1e15)
+    s = opt.ask()
+    lo, hi = np.array(BRANIN.bounds).T
+    assert np.all((lo <= s.x) & (s.x <= hi)) and np.isfinite(s.gain)
+    assert np.isfinite(opt.recommend()[1])
 
 
 @pytest.mark.parametrize("x", [[11.0, 5.0], [0.0, -0.1], [math.nan, 1.0], [0.0], [0.0, 1.0, 2.0], "ab"])

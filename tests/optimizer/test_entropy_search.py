@@ -71,3 +71,13 @@ def test_entropy_is_finite_without_data():
     es = EntropySearch(_gp([]).posterior(), np.random.default_rng(0), 20, 50)
     assert np.isfinite(es.entropy)
     assert np.all(np.isfinite(es.delta_h(np.linspace(0, 1, 7)[:, None])))
+
+
+def test_a_cost_beyond_the_float32_range_of_the_slopes_leaves_every_gain_finite():
+    # A cost of 1e20 among costs of order 1 gave slopes s ≈ 1e19 in the lookahead, s² = inf in float32, ΔH = NaN
+    # at every candidate: no candidate had a finite gain.
+    data = _data()
+    data[2] = (data[2][0], data[2][1], 1e20)
+    es = EntropySearch(_gp(data).posterior(), np.random.default_rng(1), n_representers=30, n_innovations=100)
+    dh = es.delta_h(np.linspace(0.03, 0.97, 10)[:, None])
+    assert np.all(np.isfinite(dh)), dh  # ≈ 0: the posterior has p_min on one representer whatever comes

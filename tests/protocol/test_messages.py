@@ -79,6 +79,10 @@ def test_result_costs_must_be_finite():
     for bad in ({"cost": math.nan}, {"cost": -math.inf}, {"costs": [1.0, math.nan]}, {"components": {"f": math.inf}}):
         with pytest.raises(ProtocolError, match="not finite"):
             validate(REQUESTS["result"], {"v": 1, **base, **bad}, "result")
+    for bad in ({"cost": 1.5e15}, {"cost": -1e300}, {"costs": [1.0, 2e15]}):
+        with pytest.raises(ProtocolError, match=r"outside \[-1e\+15, 1e\+15\]"):
+            validate(REQUESTS["result"], {"v": 1, **base, **bad}, "result")
+    assert validate(REQUESTS["result"], {"v": 1, **base, "cost": -1e15, "costs": [1e15]}, "result")["cost"] == -1e15
 
 
 def test_payloads_over_one_mebibyte_are_refused_before_parsing():
