@@ -275,13 +275,20 @@ def test_a_walk_sequence_that_would_not_end_or_is_misspelt_is_refused(sequence, 
         parse_study(GAIT.replace('scenario = "ankle2d"', f'scenario = "ankle2d"\nsequence = {sequence}'))
 
 
+@pytest.mark.parametrize("speed", [0.61, -1.0, 2.0])
+def test_a_walk_faster_than_the_gait_walks_is_refused(speed):
+    # the gait clips its command at 0.6 m/s: the study would walk slower than it says
+    with pytest.raises(StudyError, match=rf"task\.sequence\.forward_speed .*the gait's top speed\), got {speed}"):
+        parse_study(GAIT.replace('scenario = "ankle2d"', f'scenario = "ankle2d"\nsequence = {{ forward_speed = {speed} }}'))
+
+
 def test_the_walk_sequence_accepts_what_walk_sequence_has_up_to_the_longest_phase():
     from simreal.workers.gait.sequence import MAX_PHASE_S
 
     assert MAX_PHASE_S == 300.0
     study = parse_study(GAIT.replace('scenario = "ankle2d"', 'scenario = "ankle2d"\n'
-                                     f'sequence = {{ on_spot_s = 1, forward_s = {MAX_PHASE_S}, forward_speed = 0.2 }}'))
-    assert study.task["sequence"] == {"on_spot_s": 1, "forward_s": 300.0, "forward_speed": 0.2}
+                                     f'sequence = {{ on_spot_s = 1, forward_s = {MAX_PHASE_S}, forward_speed = 0.6 }}'))
+    assert study.task["sequence"] == {"on_spot_s": 1, "forward_s": 300.0, "forward_speed": 0.6}
     assert parse_study(study.source) == study
     short = load_study("ankle2d", {"task.sequence.forward_s": 2.0})  # the README's short run
     assert short.task["sequence"] == {"forward_s": 2.0}

@@ -16,8 +16,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from simreal.workers.gait.open_loop import GaitConfig
+
 MAX_PHASE_S = 300.0  # longest phase a sequence may ask for: a walk must end (inf or nan would never)
-MAX_SPEED = 2.0  # m/s; far beyond what the gait sustains, a bound against nonsense, not a tuning
+# m/s: the gait's top speed, at which it clips the command; a faster one would walk at this speed unsaid (the
+# model sustains less, see above: a bound against nonsense, not a tuning)
+MAX_SPEED = GaitConfig().max_speed[0]
 DEFAULT_FORWARD_SPEED = 0.3  # m/s; measured as above (= the paper's speed)
 DEFAULT_ON_SPOT_S = 3.0
 DEFAULT_FORWARD_S = 7.0
@@ -41,8 +45,8 @@ class WalkSequence:
                 raise ValueError(f"{name} must be a number of seconds in [0, {MAX_PHASE_S:g}], got {value!r}")
         speed = self.forward_speed
         if not (_is_number(speed) and math.isfinite(speed) and abs(speed) <= MAX_SPEED):
-            raise ValueError(f"forward_speed must be a number of m/s in [−{MAX_SPEED:g}, {MAX_SPEED:g}], "
-                             f"got {speed!r}")
+            raise ValueError(f"forward_speed must be a number of m/s in [−{MAX_SPEED:g}, {MAX_SPEED:g}] (the "
+                             f"gait's top speed), got {speed!r}")
         if self.duration <= 0:
             # a walk of no cycle costs ≈ 0 + ν(x), far below any walk: recorded, it would pass for the optimum
             raise ValueError(f"on_spot_s + forward_s must be > 0 s (a walk of at least one cycle), got "

@@ -7,8 +7,8 @@ robot's limit, which is the scenario's box [0, x_max] unless the operator set it
 `simreal worker robot --limit NAME=LO:HI`. Anything outside is refused before the port is opened
 (`real_trial.check_bounds` with these limits, as with the study's bounds).
 
-The study's task sets the walk too (a `[task.sequence]` may ask up to 300 s per phase at up to 2 m/s, the
-gait clipping the speed to what it sustains): the robot PC bounds that as well (`WalkLimits`, the worker's
+The study's task sets the walk too (a `[task.sequence]` may ask up to 300 s per phase at up to 0.6 m/s, the
+gait's top speed): the robot PC bounds that as well (`WalkLimits`, the worker's
 `--max-walk-s` and `--max-distance-m`), by the floor space and the time the lab has, before the port is opened.
 """
 from __future__ import annotations
