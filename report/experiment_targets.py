@@ -11,7 +11,8 @@ experiment refined it and its final walks are better:
   level is MF-ES's final recommendation valued on the interpolated real grid, +2%; each method "needs" the
   real trials after which its own recommendation, valued the same way, first reached that level (ES that
   never did within its budget B needs > B, counted as B + 1). Only a run within 5% of the optimum counts.
-  Beside it, the plainer comparison of everything MF-ES spent (its whole budget) with ES's need.
+  Beside it, the plainer comparison of everything MF-ES spent (its whole budget) with ES's need, and the
+  issue's words taken literally: the same cost as MF-ES's, whatever it is (`..._at_its_own_cost`).
 - no fall of the real robot during MF-ES; the random search's falls counted
 - the gap matters: J̄_simopt ≥ 1.10 J̄_opt
 """
@@ -78,6 +79,7 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
             row["at_most_half_of_es"] = (row["within_5pct_of_optimum"] and mine is not None
                                          and mine <= 0.5 * need_bound)
             row["spent_at_most_half_of_es"] = row["within_5pct_of_optimum"] and run["real_trials"] <= 0.5 * need_bound
+            row["at_most_half_of_es_at_its_own_cost"] = mine is not None and mine <= 0.5 * need_bound
         per_seed.append(row)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
@@ -95,7 +97,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
         for k in ("cost", "gap_to_optimum_pct", "improvement_over_expert_pct", "real_trials"):
             out[f"median_{k}"] = float(np.median([r[k] for r in per_seed]))
         for k in ("within_5pct_of_optimum", "better_than_expert_beyond_ci", "better_than_sim_optimal_beyond_ci",
-                  "real_trials_within_budget", "at_most_half_of_es", "spent_at_most_half_of_es"):
+                  "real_trials_within_budget", "at_most_half_of_es", "spent_at_most_half_of_es",
+                  "at_most_half_of_es_at_its_own_cost"):
             out[f"seeds_{k}"] = f"{sum(bool(r.get(k)) for r in per_seed)}/{len(per_seed)}"
         out["mfes_real_falls"] = int(sum(r["real_falls"] for r in per_seed))
         refused = [len(r.get("refused_by_check") or []) for (m, _), r in runs.items() if m == "mfes"]

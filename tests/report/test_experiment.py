@@ -90,6 +90,24 @@ def test_targets_verdicts_follow_the_walks() -> None:
     assert es_trials_to_reach(trace_es, 10.0) is None
 
 
+def test_at_most_half_of_es_at_its_own_cost_counts_a_recommendation_short_of_the_optimum() -> None:
+    ev = {"real_optimum": _set(20.0, 0.5), "expert": _set(25.0, 0.5), "zero": _set(30.0, 0.8),
+          "sim_optimal": _set(23.0, 0.5), "mfes/0": _set(22.5, 0.6), "mfes/1": _set(22.5, 0.6)}
+    trace_es = [{"real": k, "j_real": 30.0 - k * 0.4} for k in range(1, 31)]  # ≤ 22.44 from k = 19
+    runs = {("mfes", 0): {"real_trials": 12, "sim_trials": 30, "real_falls": 0, "sim_falls": 0,
+                          "trace": [{"real": 3, "j_real": 25.0}, {"real": 9, "j_real": 22.0}]},
+            ("mfes", 1): {"real_trials": 12, "sim_trials": 30, "real_falls": 0, "sim_falls": 0,
+                          "trace": [{"real": 3, "j_real": 25.0}, {"real": 10, "j_real": 22.0}]},
+            ("es_real", 0): {"real_trials": 30, "trace": trace_es},
+            ("es_real", 1): {"real_trials": 30, "trace": trace_es}}
+    out = targets({"evaluation": ev}, runs, dim=2)
+    s0, s1 = out["mfes"]
+    assert s0["es_real_trials_to_same_cost"] == 19 and not s0["within_5pct_of_optimum"]  # 22.5 > 21
+    assert not s0["at_most_half_of_es"] and s0["at_most_half_of_es_at_its_own_cost"]  # 9 ≤ 9.5
+    assert not s1["at_most_half_of_es_at_its_own_cost"]  # 10 > 9.5
+    assert out["seeds_at_most_half_of_es_at_its_own_cost"] == "1/2" and out["seeds_at_most_half_of_es"] == "0/2"
+
+
 def test_a_refined_optimum_is_the_ground_truth_only_when_its_walks_are_better() -> None:
     base = {"real_optimum": _set(24.0, 1.0), "expert": _set(29.0, 1.0), "zero": _set(32.0, 1.0),
             "sim_optimal": _set(31.0, 1.0), "mfes/0": _set(24.8, 1.0)}
