@@ -22,7 +22,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "tcp/0.0.0.0:7447 opens it to other machines")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT",
                         help="join an existing Zenoh router (zenohd) instead of being the router")
-    parser.add_argument("--ledger", default="ledger.sqlite", metavar="PATH", help="SQLite ledger file")
+    parser.add_argument("--ledger", default="ledger.sqlite", metavar="PATH",
+                        help="SQLite ledger file (ledger.sqlite in the folder the broker is started in)")
     parser.add_argument("--zenoh-config", metavar="FILE", help="a Zenoh JSON5 config (TLS, usrpwd) to start from")
     parser.add_argument("--lease", type=float, default=3.0,
                         help="seconds an attempt lives without a heartbeat (default 3)")

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import datetime
 import io
 import json
 import math
@@ -69,12 +70,19 @@ def _line(r: TrialRecord) -> str:
     return f"{r.trial_id:22} {r.study:16} {r.fidelity:5} {r.state:11} {len(r.attempts):>3} {cost:>12} {params}"
 
 
+def _when(t: float | None) -> str:
+    """A ledger time (Unix seconds) as this machine's local time, to the millisecond; `-` for none."""
+    if t is None:
+        return "-"
+    return datetime.datetime.fromtimestamp(t).astimezone().isoformat(sep=" ", timespec="milliseconds")
+
+
 def _show(r: TrialRecord) -> str:
-    lines = [f"{k}: {getattr(r, k)}" for k in RECORD_FIELDS if k not in ("attempts", "reasons")]
+    lines = [f"{k}: {_when(getattr(r, k)) if k in ('created', 'finished') else getattr(r, k)}"
+             for k in RECORD_FIELDS if k not in ("attempts", "reasons")]
     lines.append("attempts:")
-    lines += [f"  {a['attempt']}: {a['worker']} started {a['started']:.3f} ended "
-              f"{'-' if a['ended'] is None else format(a['ended'], '.3f')} {a['outcome'] or 'running'}"
-              for a in r.attempts]
+    lines += [f"  {a['attempt']}: {a['worker']} started {_when(a['started'])} ended {_when(a['ended'])} "
+              f"{a['outcome'] or 'running'}" for a in r.attempts]
     lines.append("reasons:")
     lines += [f"  {reason}" for reason in r.reasons]
     return "\n".join(lines)

@@ -61,7 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, default=7447, help="loopback port of the broker (7447)")
     parser.add_argument("--seed", type=int, default=None, help="the run's seed (0; resuming: the run's own)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a study key, e.g. --set termination.max_iterations=12 (repeatable)")
+                        help="override a study key, e.g. --set termination.max_iterations=30 --set "
+                             "budget.max_sim_trials=20 (repeatable)")
     parser.add_argument("--function-delay", type=float, nargs=2, default=None, metavar=("SIM", "REAL"),
                         help="seconds per trial of the function workers of a function study (0.2 1.0)")
     parser.add_argument("--sequential", action="store_true",
@@ -80,10 +81,25 @@ def _resolve_study(args: argparse.Namespace, out: Path) -> Study:
             return ran
         wanted = load_study(args.study or ran.name, overrides)
         if wanted != ran:
-            raise StudyError(f"{out} holds a run of a different study ({saved}); resume it without STUDY and "
-                             f"--set, or choose another --out")
+            raise StudyError(f"{out} holds a run of {_how_it_differs(ran, wanted)} ({saved}); resume it without "
+                             f"STUDY and --set, or choose another --out")
         return ran
     return load_study(args.study or "ankle2d", overrides)
+
+
+def _how_it_differs(ran: Study, wanted: Study) -> str:
+    """"study S with other settings: a.b 1 there, 2 here; ..." (the first three), or "a different study"."""
+    if ran.name != wanted.name:
+        return f"another study, {ran.name!r}"
+    old = {**ran.settings(), **{f"task.{k}": v for k, v in ran.broker_spec()["task"].items()},
+           **{f"parameters.{k}": v for k, v in ran.broker_spec()["bounds"].items()}}
+    new = {**wanted.settings(), **{f"task.{k}": v for k, v in wanted.broker_spec()["task"].items()},
+           **{f"parameters.{k}": v for k, v in wanted.broker_spec()["bounds"].items()}}
+    changed = [f"{k} {old.get(k)!r} there, {new.get(k)!r} here" for k in sorted(set(old) | set(new))
+               if old.get(k) != new.get(k)]
+    if not changed:
+        return "a different study"
+    return f"{ran.name!r} with other settings: " + "; ".join(changed[:3]) + ("; ..." if len(changed) > 3 else "")
 
 
 def _resolve_options(args: argparse.Namespace, out: Path) -> dict[str, Any]:

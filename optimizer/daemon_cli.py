@@ -26,15 +26,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_connection(parser)
     parser.add_argument("--out", metavar="DIR", type=Path, help="write result.json here")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a study key, e.g. --set termination.max_iterations=30 (repeatable)")
     parser.add_argument("--sequential", action="store_true",
                         help="one trial at a time, as the paper ran (no simulations while the robot walks)")
     parser.add_argument("--log-level", default="INFO")
 
 
 def run(args: argparse.Namespace) -> int:
-    from simreal.broker.client import Client
+    from simreal.broker.client import BrokerError, Client
     from simreal.optimizer.threads import limit_blas_threads
-    from simreal.studies import StudyError, load_study
+    from simreal.studies import StudyError, load_study, parse_override
 
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -42,15 +44,23 @@ def run(args: argparse.Namespace) -> int:
         print("error: --seed must be ≥ 0", file=sys.stderr)
         return 2
     try:
-        study = load_study(args.study)
+        study = load_study(args.study, dict(parse_override(item) for item in args.set))
     except StudyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
-        result = run_through_broker_restarts(study, client, stop.is_set, seed=args.seed, out_dir=args.out,
-                                             sequential=args.sequential)
+        try:
+            result = run_through_broker_restarts(study, client, stop.is_set, seed=args.seed, out_dir=args.out,
+                                                 sequential=args.sequential)
+        except BrokerError as err:
+            if err.code != "conflict" or "spec" not in str(err):
+                raise
+            # create_study's conflict: the study's bounds or task (a --set of task.*) differ from the ledger's
+            print(f"error: {err} on this broker's ledger (other bounds or another task): give this study another "
+                  f"name (--set name=NAME) or start the broker on another ledger", file=sys.stderr)
+            return 1
     print(json.dumps(result, indent=2))
     return 0
 

@@ -123,8 +123,9 @@ def write_report(run_dir: Path | str, walks: int = 10, evaluate: bool = True, jo
     if figures["costs"] is None:
         doc.text("No trial is done yet: no costs and no recommendation to plot.")
     doc.figure(figures["costs"], "Cost of every trial by fidelity (× = fell)", run.run_dir)
-    doc.figure(figures["recommendation"], "Predicted J_real at the recommendation after t results (with the "
-               "evaluation: what the recommendation and the expert's gains walked, at the right)", run.run_dir)
+    walked = " (with the evaluation: what the recommendation and the expert's gains walked, at the right)"
+    doc.figure(figures["recommendation"], "Predicted J_real at the recommendation after t results"
+               + (walked if evaluate and run.kind != "function" else ""), run.run_dir)
     evaluation = None
     if run.kind == "function":
         _function_section(doc, run, rec)

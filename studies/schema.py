@@ -399,7 +399,9 @@ def parse_study(text: str, source_name: str = "<study>", overrides: dict[str, An
     if not termination.velocity < 1:
         raise StudyError(f"termination.velocity must be in (0, 1), not {termination.velocity}")
     if termination.min_iterations > termination.max_iterations:
-        raise StudyError("termination.min_iterations must not exceed termination.max_iterations")
+        # a short run (--set termination.max_iterations=12 on a study with min_iterations = 20): the floor is the
+        # whole run, as for min_real_trials below; refused, every shipped study needed a second --set
+        termination = dataclasses.replace(termination, min_iterations=termination.max_iterations)
     budget = _parse_dataclass(Budget, _table(data, "budget"), "budget", {
         "max_sim_trials": {"nonneg": True, "integer": True}, "max_real_trials": {"nonneg": True, "integer": True},
         "max_cost": pos})

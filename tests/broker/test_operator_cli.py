@@ -5,6 +5,7 @@ import argparse
 import csv
 import io
 import json
+import re
 
 import pytest
 
@@ -42,6 +43,9 @@ def test_status_list_show_export_and_submit(cluster):
     assert all(t in listing for t in tids)
     shown = cluster.cli("trials", "show", tids[0], *ep).stdout
     assert "attempts:" in shown and "fw-1" in shown
+    # times as local dates, not Unix seconds: "created: 2026-12-22 09:18:35.810+00:00"
+    assert re.search(r"^created: \d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d{3}[+-]\d\d:\d\d$", shown, re.M), shown
+    assert re.search(r"fw-1 started \d{4}-\d\d-\d\d [\d:.]+[+-][\d:]+ ended \d{4}-", shown), shown
 
     rows = list(csv.DictReader(io.StringIO(cluster.cli("trials", "export", "--format", "csv", *ep).stdout)))
     assert len(rows) == 3 and {r["state"] for r in rows} == {"done"}

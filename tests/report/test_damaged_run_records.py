@@ -70,6 +70,15 @@ def test_a_garbled_result_json_is_an_error_line_not_a_traceback(tmp_path: Path, 
     assert not (out / "report.md").exists()
 
 
+def test_a_report_without_walks_says_so_and_promises_none_in_its_captions(tmp_path: Path, capsys) -> None:
+    out = _run_copy(tmp_path, _shipped_result())
+    assert simreal_main(["report", str(out), "--no-walks"]) == 0
+    capsys.readouterr()
+    text = (out / "report.md").read_text()
+    assert "Skipped (`--no-walks`)." in text
+    assert "Predicted J_real at the recommendation after t results" in text and "at the right" not in text
+
+
 def test_a_result_json_with_a_null_recommendation_still_reports(tmp_path: Path, capsys) -> None:
     """`recommendation: null` is what the daemon writes when it stopped with nothing told: not garbled."""
     out = _run_copy(tmp_path, _shipped_result() | {"recommendation": None})

@@ -155,8 +155,9 @@ def test_a_min_real_trials_floor_out_of_reach_is_capped_to_the_robots_budget():
     study = parse_study(BASE + "[termination]\nmin_real_trials = 10\nmax_iterations = 30\n"
                                "[budget]\nmax_real_trials = 5\n")
     assert study.termination.min_real_trials == 5
-    short = load_study("ankle2d", overrides={"termination.max_iterations": 8, "termination.min_iterations": 4})
+    short = load_study("ankle2d", overrides={"termination.max_iterations": 8})
     assert short.termination.min_real_trials == 8  # a short run: the floor is the whole run
+    assert short.termination.min_iterations == 8  # the study's 20, capped: `--set` of max_iterations alone works
     assert load_study("ankle2d").termination.min_real_trials == 12
 
 
