@@ -6,8 +6,10 @@ replies (`Reply`, sent only after that commit). The same shape as Dask's worker 
 The reading and operator requests live in `operator_ops.py` (a base class over the same state).
 
 Rules (DESIGN.md, "One trial's way" and its failure paths):
-- Workers pull (`next`); the oldest queued trial of the highest priority for their fidelity is leased
-  to them: attempt n+1, deadline now + `lease`. A pull with nothing queued is held for up to its `wait`.
+- Workers pull (`next`); the oldest queued trial of the highest priority for their fidelity, among those they
+  can run, is leased to them: attempt n+1, deadline now + `lease`. A pull with nothing of that queued is held
+  for up to its `wait`. What a worker can run is its pull's `tasks` (none given: any); a trial's task
+  descriptor comes from its study's spec task (protocol/tasks.py), and trials of other tasks stay queued.
 - A heartbeat from the lease holder extends the deadline to now + `lease`.
 - A lease that expires, a liveliness DELETE of its worker, or a new pull from the same worker (a worker
   runs one trial at a time, so it has given the old one up) loses the attempt: a sim trial is requeued
@@ -42,8 +44,10 @@ from simreal.broker.events import (
 )
 from simreal.broker.operator_ops import OperatorOps
 from simreal.protocol.messages import MAX_RECORD, packed_size
+from simreal.protocol.tasks import can_run, task_descriptor
 
 FORGET_WORKER_S = 600.0
+QueueEntry = tuple[int, int, int, str]  # (-priority, seq, token, trial_id): a heap's first is the one to run next
 log = logging.getLogger("simreal.broker.dispatch")
 
 __all__ = ["Dispatch", "Event", "Instruction", "Log", "Persist", "PersistStudy", "Reply", "Request", "Tick", "Trial",
@@ -64,7 +68,9 @@ class Dispatch(OperatorOps):
         self.real_holder: str | None = None
         self.finish_seq = 0
         self._seq = 0
-        self._queues: dict[str, list[tuple[int, int, int, str]]] = {"sim": [], "real": []}
+        # per fidelity, a heap per task descriptor: a pull looks at the head of each heap it can run, never at
+        # the trials of other tasks queued before them
+        self._queues: dict[str, dict[str | None, list[QueueEntry]]] = {"sim": {}, "real": {}}
         self._qtoken: dict[str, int] = {}
         self._pulls: dict[str, list[Pending]] = {"sim": [], "real": []}
         self._waits: dict[str, list[Pending]] = {}
@@ -91,7 +97,7 @@ class Dispatch(OperatorOps):
         the deadlines of leases that still stand. Returns replies for waits on trials that are gone."""
         old_leases = self.leases
         self.studies, self.trials, self.by_study, self.leases = {}, {}, {}, {}
-        self._queues, self._qtoken = {"sim": [], "real": []}, {}
+        self._queues, self._qtoken = {"sim": {}, "real": {}}, {}
         self.finish_seq = self._seq = 0
         self.load(studies, trials, now)
         for trial_id, lease in self.leases.items():
@@ -152,16 +158,29 @@ class Dispatch(OperatorOps):
     def _push(self, trial: Trial) -> None:
         token = self._qtoken.get(trial.trial_id, 0) + 1
         self._qtoken[trial.trial_id] = token
-        heapq.heappush(self._queues[trial.fidelity], (-trial.priority, trial.seq, token, trial.trial_id))
+        descriptor = task_descriptor(self.studies.get(trial.study, {}).get("task") or {})
+        queue = self._queues[trial.fidelity].setdefault(descriptor, [])
+        heapq.heappush(queue, (-trial.priority, trial.seq, token, trial.trial_id))
 
-    def _pop(self, fidelity: str) -> Trial | None:
-        queue = self._queues[fidelity]
-        while queue:
-            _, _, token, trial_id = heapq.heappop(queue)
-            trial = self.trials[trial_id]
-            if trial.state == "queued" and self._qtoken.get(trial_id) == token:
-                return trial
-        return None
+    def _stale(self, entry: QueueEntry) -> bool:
+        """An entry of a trial leased, finished or pushed again since (its newer entry counts)."""
+        trial_id = entry[3]
+        return self.trials[trial_id].state != "queued" or self._qtoken.get(trial_id) != entry[2]
+
+    def _pop(self, fidelity: str, tasks: list[str] | None = None) -> Trial | None:
+        """Take the next queued trial that a worker of `tasks` (None: any) can run off its queue."""
+        queues = self._queues[fidelity]
+        best: list[QueueEntry] | None = None
+        for descriptor, queue in list(queues.items()):  # a few: one per kind of task with trials queued
+            if not can_run(tasks, descriptor):
+                continue
+            while queue and self._stale(queue[0]):
+                heapq.heappop(queue)
+            if not queue:
+                del queues[descriptor]  # that task's studies are done: later pulls need not look at it
+            elif best is None or queue[0] < best[0]:
+                best = queue
+        return None if best is None else self.trials[heapq.heappop(best)[3]]
 
     def _worker(self, name: str, fidelity: str, now: float) -> Worker:
         worker = self.workers.get(name)
@@ -223,14 +242,15 @@ class Dispatch(OperatorOps):
         self._emit(Reply(handle, {"ok": True, "assignment": self._assignment(trial, attempt)}))
 
     def _dispatch(self, fidelity: str, now: float) -> None:
-        """Hand queued trials to held pulls."""
+        """Hand queued trials to held pulls, the oldest pull first, each a trial it can run."""
         pulls = self._pulls[fidelity]
-        while pulls:
-            trial = self._pop(fidelity)
-            if trial is None:
-                return
-            pull = pulls.pop(0)
-            self._lease(trial, self.workers[pull.worker], pull.handle, now)
+        for pull in list(pulls):
+            trial = self._pop(fidelity, pull.tasks)
+            if trial is not None:
+                pulls.remove(pull)
+                self._lease(trial, self.workers[pull.worker], pull.handle, now)
+            elif pull.tasks is None:
+                return  # a pull that takes anything got nothing: nothing is queued
 
     def _close_attempt(self, trial: Trial, attempt: int, outcome: str, now: float) -> None:
         for entry in trial.attempts:
@@ -392,7 +412,7 @@ class Dispatch(OperatorOps):
         if body["fidelity"] == "real" and not self._claim_real(body["worker"], handle, now):
             return
         worker = self._worker(body["worker"], body["fidelity"], now)
-        worker.host, worker.pid = body["host"], body["pid"]
+        worker.host, worker.pid, worker.tasks = body["host"], body["pid"], body["tasks"]
         self._emit(Reply(handle, {"ok": True, "lease": self.lease_s}))
 
     def _op_next(self, body: dict, handle: int, now: float) -> None:
@@ -402,17 +422,18 @@ class Dispatch(OperatorOps):
         if fidelity == "real" and not self._claim_real(name, handle, now):
             return
         worker = self._worker(name, fidelity, now)
+        worker.tasks = body["tasks"]
         for trial_id, lease in list(self.leases.items()):
             if lease.worker == name:  # one trial at a time: a worker that pulls has given this one up
                 self._lose(self.trials[trial_id], f"worker {name} pulled again without delivering", now)
         for pull in [p for p in self._pulls[fidelity] if p.worker == name]:
             self._pulls[fidelity].remove(pull)
             self._emit(Reply(pull.handle, {"ok": True, "assignment": None}))
-        trial = self._pop(fidelity)
+        trial = self._pop(fidelity, body["tasks"])
         if trial is not None:
             self._lease(trial, worker, handle, now)
         elif body["wait"] > 0:
-            self._pulls[fidelity].append(Pending(handle, now + body["wait"], worker=name))
+            self._pulls[fidelity].append(Pending(handle, now + body["wait"], worker=name, tasks=body["tasks"]))
         else:
             self._emit(Reply(handle, {"ok": True, "assignment": None}))
 

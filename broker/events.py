@@ -121,6 +121,7 @@ class Worker:
     message: str | None = None
     host: str | None = None
     pid: int | None = None
+    tasks: list[str] | None = None  # the task descriptors of its last hello or pull (None: any)
 
 
 @dataclass
@@ -129,6 +130,7 @@ class Pending:
     handle: int
     deadline: float
     worker: str | None = None
+    tasks: list[str] | None = None  # a pull's task descriptors (None: any)
     trial_id: str | None = None
     study: str | None = None
     after: int = 0

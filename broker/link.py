@@ -40,17 +40,23 @@ class BrokerUnavailable(BrokerError, TimeoutError):
         super().__init__("unavailable", message)
 
 
+class StoppedWaiting(BrokerUnavailable):
+    """`stop` was set while no broker had answered yet: a stop, not a failure (a worker started before its
+    broker and stopped again, a wrong port noticed by its operator)."""
+
+
 def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
                  stop: threading.Event | None = None) -> zenoh.Session:
-    """Open a client session, retrying until `deadline` (None: forever, or until `stop` is set). Waiting
-    for ever, it says once after WAIT_NOTICE_S that it is still waiting: a worker started before its
-    broker is normal, one pointed at a wrong address or port would otherwise wait in silence."""
+    """Open a client session, retrying until `deadline` (then BrokerUnavailable; None: forever) or until `stop`
+    is set (then StoppedWaiting). Waiting for ever, it says once after WAIT_NOTICE_S that it is still waiting:
+    a worker started before its broker is normal, one pointed at a wrong address or port would otherwise wait
+    in silence."""
+    where = ", ".join(connect_endpoints(connect))  # the argument, else $SIMREAL_CONNECT, else the default
     # A configuration Zenoh refuses (an endpoint not of the form tcp/HOST:PORT) never opens, however long the
     # wait: an error at once, not retried for ever as if the broker had not started yet.
     try:
         client_config(connect, zenoh_config)
     except zenoh.ZError as exc:
-        where = ", ".join(connect_endpoints(connect))  # the argument, else $SIMREAL_CONNECT, else the default
         raise BrokerError("config", f"Zenoh refuses the configuration to reach the broker at {where}: "
                                     f"{_zenoh_message(exc)}") from None
     config_error = None
@@ -63,11 +69,14 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
             return zenoh.open(client_config(connect, zenoh_config, open_timeout=left))
         except zenoh.ZError as exc:
             config_error = exc
-        if (deadline is not None and time.monotonic() >= deadline) or (stop is not None and stop.is_set()):
+        if stop is not None and stop.is_set():
+            last = f" (the last try: {_plain(config_error)})" if config_error is not None else ""
+            raise StoppedWaiting(f"stopped before a broker answered at {where}{last}")
+        if deadline is not None and time.monotonic() >= deadline:
             raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {_plain(config_error)}")
         if deadline is None and not noticed and time.monotonic() - started >= WAIT_NOTICE_S:
             log.warning("no broker answers at %s yet (not started yet, or a wrong address or port?); still "
-                        "trying", ", ".join(connect) if isinstance(connect, (list, tuple)) else connect)
+                        "trying", where)
             noticed = True
         time.sleep(delay)
         delay = min(delay * 1.5, 0.5)

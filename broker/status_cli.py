@@ -1,4 +1,4 @@
-"""`simreal status [--json]`: workers (alive, fidelity, current trial) and trial counts per study and state."""
+"""`simreal status [--json]`: workers (alive, fidelity, tasks, current trial) and trial counts per study and state."""
 from __future__ import annotations
 
 import argparse
@@ -18,7 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _alive(worker: dict, lease: float | None) -> str:
     """yes, no, or silent: alive at the broker (its liveliness token is there) but it has sent nothing for
     longer than a lease, though a live worker pulls or heartbeats several times a lease: frozen (SIGSTOP),
-    hung, or a robot worker waiting at its operator's prompt. The token alone cannot tell."""
+    hung, or a robot worker waiting for its serial port (it pulls nothing meanwhile; at its operator's prompt it
+    holds a trial and heartbeats, "waiting for the operator"). The token alone cannot tell."""
     if not worker["alive"]:
         return "no"
     seen = worker.get("last_seen_s")
@@ -31,13 +32,14 @@ def _seen(seconds: float | None) -> str:
 
 def format_status(status: dict) -> str:
     lines = [f"robot worker: {status.get('robot') or '-'}    lease: {status.get('lease')} s", "",
-             f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':6} {'SEEN':10} {'CURRENT':22} PROGRESS"]
+             f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':6} {'SEEN':10} {'CURRENT':22} {'TASKS':20} PROGRESS"]
     for w in status["workers"]:
         progress = f"{100 * w['progress']:.0f}%" if w["current"] else ""
         if w.get("message") and w["current"]:
             progress += f" {w['message']}"
+        tasks = ",".join(w.get("tasks") or ["any"])  # what it takes: trials of other tasks wait for another
         lines.append(f"{w['name']:32} {w['fidelity']:8} {_alive(w, status.get('lease')):6} "
-                     f"{_seen(w.get('last_seen_s')):10} {w['current'] or '-':22} {progress}")
+                     f"{_seen(w.get('last_seen_s')):10} {w['current'] or '-':22} {tasks:20} {progress}")
     lines += ["", f"{'STUDY':24} " + " ".join(f"{s:>11}" for s in STATES)]
     for study in sorted(set(status.get("studies", [])) | set(status["counts"])):
         per = status["counts"].get(study, {})

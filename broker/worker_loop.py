@@ -1,17 +1,17 @@
 """The worker side of the broker: pull a trial, run `evaluate`, heartbeat meanwhile, deliver the outcome.
 
-    serve(fidelity, evaluate, connect=None, zenoh_config=None, worker_name=None, on_ready=None)
+    serve(fidelity, evaluate, connect=None, zenoh_config=None, worker_name=None, on_ready=None, tasks=None)
 
-blocks and serves trials one at a time. It holds a liveliness token `simreal/alive/<fidelity>/<name>`,
-sends a heartbeat every `heartbeat` seconds while a trial runs (extending the attempt's lease, carrying
-`ctx.progress(...)`), and re-delivers each result or failure until the broker answers it, so a broker
-restart loses nothing (once stopped, it tries for a short time only: a sim result once more, a real
-trial's result for up to REAL_RESULT_PATIENCE seconds, since the robot walked it). A trial received after
-`stop` was set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next worker, and
-so is a simulation that the stop cut short (a real trial stopped midway is `interrupted`, never re-run). When
-the broker says the attempt is no longer wanted (requeued elsewhere, abandoned) `ctx.cancelled` is set;
-`evaluate` may stop early, and whatever it returns is ignored by the broker if another attempt won. A
-second robot worker is refused: `WorkerRefused`.
+blocks and serves trials one at a time, of the task descriptors `tasks` only (protocol/tasks.py; None: any). It
+holds a liveliness token `simreal/alive/<fidelity>/<name>`, sends a heartbeat every `heartbeat` seconds while a
+trial runs (extending the attempt's lease, carrying `ctx.progress(...)`), and re-delivers each result or failure
+until the broker answers it, so a broker restart loses nothing (once stopped, it tries for a short time only: a sim
+result once more, a real trial's result for up to REAL_RESULT_PATIENCE seconds, since the robot walked it). A trial
+received after `stop` was set (SIGINT/SIGTERM during the pull) is not run but handed back (`release`) for the next
+worker, and so is a simulation that the stop cut short (a real trial stopped midway is `interrupted`, never
+re-run). When the broker says the attempt is no longer wanted (requeued elsewhere, abandoned) `ctx.cancelled` is
+set; `evaluate` may stop early, and whatever it returns is ignored by the broker if another attempt won. A second
+robot worker is refused: `WorkerRefused`.
 """
 from __future__ import annotations
 
@@ -23,9 +23,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from simreal.broker.link import BrokerError, BrokerUnavailable, call, call_once, open_session
+from simreal.broker.link import BrokerError, BrokerUnavailable, StoppedWaiting, call, call_once, open_session
 from simreal.protocol import keys
-from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, validate
+from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, task_list, validate
 
 log = logging.getLogger("simreal.worker")
 RELEASE_REASON = "the worker was stopped before it started the trial"
@@ -120,8 +120,9 @@ def _release(worker: str, assignment: dict, reason: str) -> tuple[str, dict]:
 class _Worker:
     def __init__(self, fidelity: str, evaluate: Callable, connect: Any, zenoh_config: str | None,
                  name: str, on_ready: Callable[[], Any] | None, stop: threading.Event,
-                 heartbeat: float, pull_wait: float) -> None:
+                 heartbeat: float, pull_wait: float, tasks: list[str] | None = None) -> None:
         self.fidelity, self.evaluate, self.name, self.on_ready = fidelity, evaluate, name, on_ready
+        self.tasks = tasks
         self.connect, self.zenoh_config, self.stop = connect, zenoh_config, stop
         self.heartbeat, self.pull_wait = heartbeat, pull_wait
         self.current: TrialContext | None = None
@@ -187,14 +188,19 @@ class _Worker:
 
     def run(self, max_trials: int | None) -> int:
         served = 0
-        self.session = open_session(self.connect, self.zenoh_config, None, self.stop)
+        try:
+            self.session = open_session(self.connect, self.zenoh_config, None, self.stop)
+        except StoppedWaiting as stopped:  # stopped before any broker answered: a stop like any other
+            log.warning("%s; the %s worker %s stops", stopped, self.fidelity, self.name)
+            return served
         token = self.session.liveliness().declare_token(keys.alive(self.fidelity, self.name))
         beat = threading.Thread(target=self._beat, name="heartbeat", daemon=True)
         beat.start()
         try:
             while not self.stop.is_set():  # hello until answered
                 hello = self._call("hello", {"worker": self.name, "fidelity": self.fidelity,
-                                             "host": socket.gethostname()[:256], "pid": os.getpid()})
+                                             "host": socket.gethostname()[:256], "pid": os.getpid(),
+                                             "tasks": self.tasks})
                 if hello is not None:
                     # at least four heartbeats per lease, so one or two lost ones do not cost the attempt
                     self.heartbeat = min(self.heartbeat, float(hello.get("lease", self.heartbeat * 4)) / 4)
@@ -205,7 +211,7 @@ class _Worker:
                 if self.on_ready is not None:
                     self.on_ready()
                 reply = self._call("next", {"worker": self.name, "fidelity": self.fidelity,
-                                            "wait": self.pull_wait}, hold=self.pull_wait)
+                                            "wait": self.pull_wait, "tasks": self.tasks}, hold=self.pull_wait)
                 if reply is None:
                     time.sleep(0.05)
                     continue
@@ -258,19 +264,23 @@ class _Worker:
 def serve(fidelity: str = "sim", evaluate: Callable[[TrialContext], dict] | None = None, connect: Any = None,
           zenoh_config: str | None = None, worker_name: str | None = None,
           on_ready: Callable[[], Any] | None = None, *, stop: threading.Event | None = None,
-          max_trials: int | None = None, heartbeat: float = 0.5, pull_wait: float = 1.0) -> int:
-    """Serve trials of `fidelity` with `evaluate` until `stop` is set (or `max_trials` are done).
+          max_trials: int | None = None, heartbeat: float = 0.5, pull_wait: float = 1.0,
+          tasks: list[str] | None = None) -> int:
+    """Serve trials of `fidelity` with `evaluate` until `stop` is set (or `max_trials` are done); of the task
+    descriptors `tasks` only (e.g. ["gait"]; None: any), so that trials this worker cannot run go to one that can.
 
-    Returns the number of trials served. Raises WorkerRefused when the broker refuses this worker and
-    BrokerUnavailable only if `stop` is set before a session could be opened.
+    Returns the number of trials served (0 if `stop` is set before any broker answered). Raises WorkerRefused
+    when the broker refuses this worker.
     """
     if fidelity not in ("sim", "real"):
         raise ValueError(f"fidelity must be 'sim' or 'real', got {fidelity!r}")
     if evaluate is None:
         raise ValueError("serve needs an evaluate(ctx) -> dict callable")
     name = keys.check_name("worker name", worker_name or default_worker_name(fidelity))
+    if tasks is not None:
+        tasks = task_list("tasks", list(tasks))  # a bad descriptor fails here, not at every pull
     worker = _Worker(fidelity, evaluate, connect, zenoh_config, name, on_ready, stop or threading.Event(),
-                     heartbeat, pull_wait)
+                     heartbeat, pull_wait, tasks)
     return worker.run(max_trials)
 
 

@@ -10,14 +10,16 @@ size: the broker stores them as JSON in its ledger, so what `json.dumps` cannot 
 
 Message types (the design's "one trial's way"):
     submit      trial request      study, fidelity, params, repeats, seed, priority, trial_id, meta
-    next        pull               worker, fidelity, wait  -> reply {"assignment": ASSIGNMENT | None}
+    next        pull               worker, fidelity, wait, tasks  -> reply {"assignment": ASSIGNMENT | None}
     heartbeat   heartbeat/progress worker, fidelity, trial_id, attempt, progress, message
     result      result             worker, trial_id, attempt, cost, costs, fell, components, duration
     failure     failure            worker, trial_id, attempt, reason, interrupted
     release     hand back unstarted worker, trial_id, attempt, reason -> reply {"recorded", "state"}
-    hello       worker hello       worker, fidelity, host, pid
+    hello       worker hello       worker, fidelity, host, pid, tasks
 plus the operator's and optimizer's requests (create_study, get, wait, trials, finished, status,
 retry, abandon). Replies are `{"v", "ok": True, ...}` or `{"v", "ok": False, "code", "error"}`.
+`tasks` (optional) lists the task descriptors the worker can run (`tasks.py`: "gait", "function:forrester"):
+the broker hands it only trials of those (and of studies whose task names no kind); without it, any trial.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from typing import Any, Callable
 import msgpack
 
 from simreal.protocol.keys import NAME_RE
+from simreal.protocol.tasks import MAX_TASKS, TASK_RE
 
 SCHEMA_VERSION = 1
 MAX_PAYLOAD = 1 << 20  # bytes
@@ -128,6 +131,19 @@ def optional(check: Check) -> Check:
     return inner
 
 
+def task_list(path: str, value: Any) -> list[str]:
+    """A worker's task descriptors: 1 to MAX_TASKS of them, each like "gait" or "function:forrester"."""
+    if not isinstance(value, list):
+        raise ProtocolError(f"{path}: expected a list of task descriptors, got {_type_name(value)}")
+    if not 1 <= len(value) <= MAX_TASKS:  # an empty list would match no trial: leave the field out for any
+        raise ProtocolError(f"{path}: expected 1 to {MAX_TASKS} task descriptors, got {len(value)}")
+    for i, item in enumerate(value):
+        if not isinstance(item, str) or not TASK_RE.match(item):
+            raise ProtocolError(f"{path}[{i}]: {item!r:.80} is not a task descriptor "
+                                f"(e.g. 'gait' or 'function:forrester')")
+    return list(dict.fromkeys(value))  # duplicates dropped, order kept
+
+
 def float_map(path: str, value: Any) -> dict[str, float]:
     """A map of parameter (or cost component) names to finite floats."""
     if not isinstance(value, dict):
@@ -225,8 +241,10 @@ REQUESTS: dict[str, dict[str, tuple[Check, Any]]] = {
         "trial_id": (name, REQUIRED), "meta": (any_map, {}),
     },
     "hello": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED),
-              "host": (optional(text(256)), None), "pid": (optional(integer(0, 2**31)), None)},
-    "next": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED), "wait": (number(0.0, 30.0), 0.0)},
+              "host": (optional(text(256)), None), "pid": (optional(integer(0, 2**31)), None),
+              "tasks": (optional(task_list), None)},
+    "next": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED), "wait": (number(0.0, 30.0), 0.0),
+             "tasks": (optional(task_list), None)},
     "heartbeat": {
         **_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED), "trial_id": (name, REQUIRED),
         "attempt": (_ATTEMPT, REQUIRED), "progress": (number(0.0, 1.0), 0.0),

@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from simreal.broker.processes import free_port
 
 SIMREAL = [sys.executable, "-m", "simreal.cli"]
@@ -22,12 +24,16 @@ def test_optimize_without_a_broker_is_an_error_line_not_a_traceback():
         out.stderr
 
 
-def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceback(tmp_path):
+@pytest.mark.parametrize("via", ["--connect", "SIMREAL_CONNECT"])
+def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceback(tmp_path, via):
     import signal
     import time
 
-    proc = subprocess.Popen([*SIMREAL, "worker", "function", "--function", "forrester",
-                             "--connect", f"tcp/127.0.0.1:{free_port()}"],
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    flags = ["--connect", endpoint] if via == "--connect" else []
+    env = {**os.environ, "SIMREAL_CONNECT": endpoint} if via == "SIMREAL_CONNECT" else None
+    # (with the endpoint from the environment, its notice said "no broker answers at None")
+    proc = subprocess.Popen([*SIMREAL, "worker", "function", "--function", "forrester", *flags], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         time.sleep(6.5)  # imported and retrying the session (a worker waits for its broker) past its notice
@@ -38,11 +44,11 @@ def test_a_worker_stopped_while_it_waits_for_the_broker_says_so_without_a_traceb
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 1, err
-    assert "Traceback" not in err, err
-    assert err.strip().splitlines()[-1].startswith("error: cannot open a Zenoh session to the broker"), err
+    assert proc.returncode == 0, err  # stopped, as asked: no failure (it said "error: cannot open ..." and exit 1)
+    assert "Traceback" not in err and "error" not in err, err
+    assert "stopped before a broker answered at tcp/127.0.0.1:" in err.strip().splitlines()[-1], err
     # it said, once, that it was waiting, with the endpoint (a wrong port is the usual reason)
-    assert err.count("no broker answers at tcp/127.0.0.1:") == 1, err
+    assert err.count(f"no broker answers at {endpoint} yet") == 1, err
 
 
 def test_an_os_error_of_the_command_is_an_error_line(tmp_path):

@@ -72,7 +72,8 @@ def test_without_credentials_a_client_can_neither_submit_nor_take_trials(cluster
         stop(intruders)
         for p in intruders:
             log = p.log_path.read_text()
-            assert "error: cannot open a Zenoh session to the broker" in log, log
+            # a stop, not a failure, but with Zenoh's reason of the last refused try
+            assert "stopped before a broker answered at tcp/127.0.0.1:" in log and "the last try: " in log, log
             assert "Traceback" not in log, log  # the user's error, in one line
         assert c.get(tid).state == "queued" and c.status()["workers"] == []
 

@@ -16,7 +16,8 @@ pytestmark = pytest.mark.slow
 TASK = {"scenario": "ankle2d", "sequence": {"on_spot_s": 0.5, "forward_s": 1.0}}
 GOOD = {"bounds": {"ankle_tilt.p": [0.0, 1.0], "ankle_tilt.d": [0.0, 0.2]}, "task": TASK}
 WRONG_NAME = {"bounds": {"ankle_tilt.p": [0.0, 1.0], "ankle_tilt.q": [0.0, 0.2]}, "task": TASK}
-NO_SCENARIO = {"bounds": {"ankle_tilt.p": [0.0, 1.0], "ankle_tilt.d": [0.0, 0.2]}, "task": {"function": "x"}}
+NO_SCENARIO = {"bounds": {"ankle_tilt.p": [0.0, 1.0], "ankle_tilt.d": [0.0, 0.2]}, "task": {}}
+FORRESTER = {"bounds": {"x1": [0.0, 1.0]}, "task": {"kind": "function", "function": "forrester"}}
 
 
 @pytest.fixture
@@ -37,12 +38,15 @@ def test_sim_worker_completes_trials_and_survives_a_bad_one(broker):
         c.create_study("good", GOOD)
         c.create_study("wrong", WRONG_NAME)
         c.create_study("none", NO_SCENARIO)
+        c.create_study("forrester", FORRESTER)
         wait_workers(c, 1, timeout=30.0, fidelity="sim")
+        function = c.submit("forrester", "sim", {"x1": 0.5}, priority=1)  # for a function worker: not taken
         first = c.submit("good", "sim", {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.05}, repeats=2, seed=5)
         bad = c.submit("wrong", "sim", {"ankle_tilt.p": 0.3, "ankle_tilt.q": 0.05}, repeats=2, seed=5)
         unnamed = c.submit("none", "sim", {"ankle_tilt.p": 0.3, "ankle_tilt.d": 0.05}, seed=5)
         after = c.submit("good", "sim", {"ankle_tilt.p": 0.0, "ankle_tilt.d": 0.0}, repeats=3, seed=6)
         records = {t: c.wait(t, timeout=120) for t in (first, bad, unnamed, after)}
+        records[function] = c.get(function)
         # --nice 7: the worker and the pool processes that ran the repeats all run 7 below this test
         worker = procs[-1].pid
         pool = _descendants(worker)
@@ -60,6 +64,8 @@ def test_sim_worker_completes_trials_and_survives_a_bad_one(broker):
     assert records[unnamed].state == "failed"
     assert any("names no scenario" in r for r in records[unnamed].reasons), records[unnamed].reasons
     assert records[after].state == "done" and len(records[after].costs) == 3  # the worker carried on
+    # it pulls with tasks=["gait"]: before, it took the forrester trial first and failed it three times
+    assert records[function].state == "queued" and records[function].attempts == [], records[function]
 
 
 def _descendants(pid: int) -> list[int]:

@@ -7,6 +7,7 @@ import sys
 
 from simreal.broker.common_cli import add_endpoint, stop_on_signals
 from simreal.broker.worker_loop import WorkerRefused, serve
+from simreal.protocol.tasks import function_task
 from simreal.workers.function.functions import FUNCTIONS
 from simreal.workers.function.worker import make_evaluate
 
@@ -31,7 +32,8 @@ def run(args: argparse.Namespace) -> int:
     stop = stop_on_signals()
     try:
         serve(args.fidelity, make_evaluate(args.function, args.delay), connect=args.connect,
-              zenoh_config=args.zenoh_config, worker_name=args.name, stop=stop, max_trials=args.max_trials)
+              zenoh_config=args.zenoh_config, worker_name=args.name, stop=stop, max_trials=args.max_trials,
+              tasks=[function_task(args.function)])  # only its function's studies: not a gait's, nor another's
     except WorkerRefused as exc:
         print(f"error: refused by the broker: {exc}", file=sys.stderr)
         return 3

@@ -11,6 +11,7 @@ import sys
 
 from simreal.broker.common_cli import add_endpoint, stop_on_signals
 from simreal.broker.worker_loop import WorkerRefused, serve
+from simreal.protocol.tasks import GAIT
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR", "CRITICAL")
 
@@ -59,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         try:
             serve("sim", make_evaluate(runner, args.scenario), connect=args.connect,
                   zenoh_config=args.zenoh_config, worker_name=args.name, stop=stop,
-                  max_trials=args.max_trials)
+                  max_trials=args.max_trials, tasks=[GAIT])  # not a function study's trials: it would fail them
         except WorkerRefused as exc:
             print(f"error: refused by the broker: {exc}", file=sys.stderr)
             return 3
