@@ -18,8 +18,9 @@ from simreal.protocol.params_text import parse_params
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", default="ankle2d", help="scenario name (ankle2d, arm_ankle4d)")
-    parser.add_argument("--params", default="zero",
-                        help="NAME=VALUE,... (all of the scenario's parameters), or 'expert' or 'zero'")
+    parser.add_argument("--params", default=None,
+                        help="NAME=VALUE,... (all of the scenario's parameters), or 'expert' or 'zero' (a sim "
+                             "trial's default; a real trial walks only the gains it is given)")
     parser.add_argument("--fidelity", choices=("sim", "real"), default="sim")
     parser.add_argument("--sequence", default="", metavar="on_spot_s=S,forward_s=S,forward_speed=V",
                         help="change the scenario's walking sequence (seconds on the spot, seconds and speed forward)")
@@ -59,7 +60,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         scenario = get_scenario(args.scenario)
-        params = _params(scenario, args.params)
+        if args.params is None and args.fidelity == "real":
+            raise ValueError("a real trial needs --params (NAME=VALUE,..., 'expert' or 'zero'): the robot walks "
+                             "only gains it was given")
+        params = _params(scenario, args.params or "zero")
         scenario = _with_sequence(scenario, args.sequence)
         if args.repeats < 1 or args.jobs < 1:
             raise ValueError("--repeats and --jobs must be ≥ 1")

@@ -146,29 +146,45 @@ def test_repeated_checksum_errors_halt_the_trial():
     assert not any(robot.bus.servo(sid).torque_enabled for sid in range(1, 21))
 
 
-def test_operator_confirms_each_trial_once_and_is_asked_for_a_reset_after_a_fall(tmp_path):
+class _Operator:
+    """input() of an operator who presses Enter `answers` times, then is gone (EOF): records each prompt."""
+
+    def __init__(self, answers: int = 0) -> None:
+        self.answers, self.prompts = answers, []
+
+    def __call__(self, prompt: str) -> str:
+        self.prompts.append(prompt)
+        if len(self.prompts) > self.answers:
+            raise EOFError
+        return ""
+
+
+def test_the_operator_confirms_the_trial_in_hand_seeing_its_gains_and_a_reset_after_a_fall(tmp_path):
+    from simreal.broker.worker_loop import TrialNotStarted
+
     link = tmp_path / "tty"
-    link.touch()  # the port exists
-    prompts = []
-    worker = RobotWorker(str(link), confirm=True, input_fn=prompts.append)
-    worker.on_ready()
-    assert len(prompts) == 1 and "ready" in prompts[-1]
-    for _ in range(3):  # empty pulls while the optimizer decides: the confirmation holds
+    link.touch()  # the port exists (never opened: no prompt below is answered)
+    operator, said = _Operator(), []
+    worker = RobotWorker(str(link), confirm=True, input_fn=operator, say=said.append)
+    for _ in range(3):  # pulls, empty while the optimizer decides: nobody is asked to confirm no trial
         worker.on_ready()
-    assert len(prompts) == 1
-    refused = {"ankle_tilt.p": 9.0, "ankle_tilt.d": 0.0}  # refused before the port opened: nothing moved
+    refused = {"ankle_tilt.p": 9.0, "ankle_tilt.d": 0.0}  # refused before the port opened: nothing asked
     with pytest.raises(TrialFailed):
         worker.evaluate(_ctx(refused))
-    worker.on_ready()
-    assert len(prompts) == 1
-    worker.confirmed = False  # what a walked trial leaves (test_a_broker_cancel_... checks it)
-    worker.on_ready()
-    assert len(prompts) == 2 and "ready" in prompts[-1]
+    assert operator.prompts == []
     worker.needs_reset = "the robot fell (t=1.2 s: |fused pitch| 0.61 > 0.6 rad)"
-    worker.on_ready()
-    assert "fell" in prompts[-1] and "reset" in prompts[-1]
-    worker.on_ready()  # the reset's Enter was the confirmation
-    assert len(prompts) == 3
+    ctx = _ctx({"ankle_tilt.p": 0.25, "ankle_tilt.d": 0.125})
+    ctx.task = {"scenario": "ankle2d", "sequence": {"on_spot_s": 1.5, "forward_s": 2.0}}
+    with pytest.raises(TrialNotStarted, match="did not move"):  # no operator: handed back, nothing moved
+        worker.evaluate(ctx)
+    prompt = operator.prompts[-1]
+    assert "fell" in prompt and "reset" in prompt, prompt
+    # what the operator confirms: this trial, its study, its gains, its walk
+    for shown in ("t1", "study s", "ankle_tilt.p = 0.25", "ankle_tilt.d = 0.125", "walk of 3.5 s"):
+        assert shown in prompt, (shown, prompt)
+    assert worker.no_operator and worker.stop.is_set() and worker.needs_reset  # the reset is still owed
+    assert any("stdin is closed" in line for line in said), said
+    assert worker.summary().startswith("0 trial(s): 0 walked (0 fell), 0 failed, 1 refused"), worker.summary()
 
 
 def test_worker_waits_for_a_missing_port_and_leaves_on_stop(tmp_path):
@@ -187,7 +203,6 @@ def test_a_broker_cancel_stops_the_walk_safely_and_reports_interrupted(fake_robo
 
     fake = fake_robot_factory("--backend", "simple")
     worker = RobotWorker(str(fake.link), confirm=False, safe_state="torque-off", realtime=False)
-    worker.confirmed = True  # an operator's Enter before this trial: a trial that walked uses it up
     ctx = _ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0})
     ctx.task = {"scenario": "ankle2d", "sequence": {"on_spot_s": 3.0, "forward_s": 0.0}}
     threading.Timer(2.0, ctx.cancelled.set).start()  # ≈ 1 s of power-up, ramp and settle, then walking
@@ -196,7 +211,6 @@ def test_a_broker_cancel_stops_the_walk_safely_and_reports_interrupted(fake_robo
         worker.evaluate(ctx)
     assert time.monotonic() - t0 < 2.5
     assert worker.needs_reset and not worker.stop.is_set()  # a cancel does not end the worker
-    assert not worker.confirmed
     driver = Cm730Driver.open(str(fake.link), timeout=0.05)
     try:
         assert driver.read(13, 24, 1) == b"\x00"  # torque off: the safe state
@@ -212,29 +226,43 @@ def _walk_ctx(params: dict, on_spot_s: float = 1.0, forward_s: float = 1.0) -> T
 
 
 def test_after_a_fall_the_worker_asks_for_a_reset_before_the_next_trial(fake_robot_factory):
+    from simreal.broker.worker_loop import TrialNotStarted
+
     fake = fake_robot_factory()
-    prompts: list[str] = []
-    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False,
+    operator, said = _Operator(answers=1), []
+    worker = RobotWorker(str(fake.link), confirm=True, input_fn=operator, realtime=False, say=said.append,
                          limits={"ankle_tilt.p": (0.0, 40.0)})  # the operator allows a gain that falls
     worker.on_ready()
     out = worker.evaluate(_walk_ctx({"ankle_tilt.p": 30.0, "ankle_tilt.d": 0.0}))
     assert out["fell"] and out["components"]["safe_state_reached"] == 1.0
+    assert "ready" in operator.prompts[0] and "ankle_tilt.p = 30" in operator.prompts[0], operator.prompts
+    # one line for the walked trial: its cost and that it fell
+    assert any(line.startswith("real trial t1 walked: cost ") and "fell (" in line for line in said), said
     worker.on_ready()
-    assert len(prompts) == 2 and "fell" in prompts[-1] and "reset" in prompts[-1], prompts
+    with pytest.raises(TrialNotStarted):  # the second prompt goes unanswered: nothing moves
+        worker.evaluate(_walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}))
+    assert len(operator.prompts) == 2 and "fell" in operator.prompts[-1] and "reset" in operator.prompts[-1]
+    assert worker.summary() == "1 trial(s): 1 walked (1 fell), 0 failed", worker.summary()
 
 
 def test_after_a_watchdog_fault_the_worker_asks_for_a_reset_before_the_next_trial(fake_robot_factory):
+    from simreal.broker.worker_loop import TrialNotStarted
+
     fake = fake_robot_factory("--backend", "simple")
-    prompts: list[str] = []
-    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False)
+    operator, said = _Operator(answers=1), []
+    worker = RobotWorker(str(fake.link), confirm=True, input_fn=operator, realtime=False, say=said.append)
     threading.Timer(2.0, os.kill, (fake.proc.pid, signal.SIGSTOP)).start()  # the board goes silent mid-walk
     try:
         with pytest.raises(TrialFailed, match="no valid IMU packet"):
             worker.evaluate(_walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}, on_spot_s=5.0))
     finally:
         os.kill(fake.proc.pid, signal.SIGCONT)
-    worker.on_ready()
+    assert any(line.startswith("real trial t1 failed: ") for line in said), said
+    with pytest.raises(TrialNotStarted):
+        worker.evaluate(_walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}))
+    prompts = operator.prompts
     assert "failed" in prompts[-1] and "watchdog" in prompts[-1] and "reset" in prompts[-1], prompts
+    assert worker.summary() == "1 trial(s): 0 walked (0 fell), 1 failed", worker.summary()  # not "walked"
 
 
 def test_a_second_signal_during_the_safe_stop_ends_it_where_it_is(fake_robot_factory):
@@ -288,16 +316,20 @@ class _BrokenProgress(TrialContext):
 
 
 def test_an_unexpected_error_mid_walk_stops_safely_and_asks_for_a_reset(fake_robot_factory):
+    from simreal.broker.worker_loop import TrialNotStarted
+
     fake = fake_robot_factory()
-    prompts: list[str] = []
-    worker = RobotWorker(str(fake.link), confirm=True, input_fn=prompts.append, realtime=False)
+    operator = _Operator(answers=1)
+    worker = RobotWorker(str(fake.link), confirm=True, input_fn=operator, realtime=False)
     worker.on_ready()
     ctx = _walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}, on_spot_s=3.0)
     broken = _BrokenProgress(**{k: getattr(ctx, k) for k in ("trial_id", "study", "fidelity", "attempt", "params",
                                                              "bounds", "repeats", "seed", "task")})
     with pytest.raises(RuntimeError, match="a bug"):
         worker.evaluate(broken)
-    worker.on_ready()  # the robot moved and stopped somewhere: the operator must look before the next walk
+    with pytest.raises(TrialNotStarted):  # the robot moved and stopped somewhere: the operator must look first
+        worker.evaluate(_walk_ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0}))
+    prompts = operator.prompts
     assert len(prompts) == 2 and "unexpected error" in prompts[-1] and "reset" in prompts[-1], prompts
 
 

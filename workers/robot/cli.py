@@ -90,12 +90,16 @@ def run(args: argparse.Namespace) -> int:
           f"{', no confirmation' if args.no_confirm else ''}; {describe(limits)}; {walk_limits.describe()})",
           flush=True)
     try:
-        serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config,
+        serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config, tasks=["gait"],
               worker_name=args.name, on_ready=worker.on_ready, stop=worker.stop, max_trials=args.max_trials)
     except WorkerRefused as exc:
         print(f"error: refused by the broker: {exc}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
         pass
-    print(f"robot worker stopped after {worker.trials} trial(s)", flush=True)
+    print(f"robot worker stopped after {worker.summary()}", flush=True)
+    if worker.no_operator:  # it cannot work: a service manager must not read success (`simreal trial`: 1 too)
+        print("error: the robot worker stopped: stdin is closed, nobody can confirm a trial (--no-confirm "
+              "walks without asking)", file=sys.stderr)
+        return 1
     return 0

@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from simreal.workers.robot.emulated import build_robot
-    from simreal.workers.robot.fake_robot import FakeRobotServer
+    from simreal.workers.robot.fake_robot import FakeRobotServer, LinkRefused, claim_link
     from simreal.workers.robot.gap import load_gap
 
     if args.wire_baud <= 0:
@@ -39,6 +39,11 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"fake-robot: {exc}", file=sys.stderr)
         return 2
+    try:  # before the robot is built: a PATH in use is refused at once, and nothing at PATH is touched
+        lock = claim_link(args.link)
+    except LinkRefused as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
     robot = build_robot(args.backend, gap, args.seed, reg.CM730_MAPS[args.cm730], separate_process=True,
                         realtime=not args.no_realtime)
     server = FakeRobotServer(robot, args.link, wire_baud=args.wire_baud)
@@ -59,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
         stats = server.serve(args.duration)
     finally:
         server.close()
+        lock.close()  # only once the link is gone: until then PATH is this fake robot's
     print(f"fake robot stopped: {stats.ticks} ticks, {stats.overruns} overruns, {stats.requests} requests",
           flush=True)
     return 0

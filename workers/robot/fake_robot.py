@@ -22,15 +22,22 @@ half a period after the period was due (`physics_clock.py`).
 
 Killing the process closes the master: the worker's next read fails (EOF on the slave), which is how a
 USB cable pulled out of the robot looks too.
+
+PATH is this fake robot's while it holds PATH.lock (flock, its pid inside; `claim_link`): a second one on
+the same PATH is refused, and only a stale link of a fake robot is replaced, never a file or a device node.
+On exit the link is removed only if it still points to this fake robot's pty.
 """
 from __future__ import annotations
 
+import errno
+import fcntl
 import os
 import select
 import threading
 import time
 import tty
 from dataclasses import dataclass, field
+from typing import TextIO
 
 from simreal.workers.robot.emulated import EmulatedRobot
 from simreal.workers.robot.physics_clock import PhysicsClock
@@ -46,8 +53,56 @@ class ServerStats:
     tick_seconds: list[float] = field(default_factory=list)
 
 
+class LinkRefused(RuntimeError):
+    """`--link PATH` cannot be this fake robot's: what is at PATH is not ours to replace."""
+
+
+def claim_link(link: str) -> TextIO:
+    """The open lock file `link`.lock (flock'd, released by the OS when this process dies), or LinkRefused.
+    PATH is replaced only if nothing is there or it is a stale link of a fake robot: a second fake robot on one
+    PATH took the link over from the first, still running, and removed it on exit; a regular file or a device
+    node (`--link /dev/ttyUSB0` as root) was replaced."""
+    folder = os.path.dirname(os.path.abspath(link))
+    if not os.path.isdir(folder):
+        what = "is not a folder" if os.path.exists(folder) else f"does not exist ({os.strerror(errno.ENOENT)})"
+        raise LinkRefused(f"--link {link}: the folder {folder} {what}")
+    _check_replaceable(link)
+    try:
+        lock = open(os.path.join(os.path.realpath(folder), os.path.basename(link)) + ".lock", "a+")
+    except OSError as exc:
+        raise LinkRefused(f"--link {link}: cannot create its lock file: {exc.strerror}") from None
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        holder = lock.read().strip() or "?"
+        lock.close()
+        raise LinkRefused(f"--link {link} is in use by another fake robot (pid {holder}); stop it first, "
+                          "or choose another --link") from None
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")
+    lock.flush()
+    return lock
+
+
+def _check_replaceable(link: str) -> None:
+    """LinkRefused unless PATH is free, or a symlink left by a fake robot: dangling or to a pty (a dead fake
+    robot's pty, gone or given to a terminal since). A symlink to anything else (udev's /dev/serial/by-id/...
+    to a real adapter) is not ours either."""
+    if not os.path.lexists(link):
+        return
+    if not os.path.islink(link):
+        raise LinkRefused(f"--link {link} exists and is not a symlink: not replaced (choose another --link)")
+    target = os.path.join(os.path.dirname(link), os.readlink(link))
+    if os.path.exists(target) and not os.path.realpath(target).startswith("/dev/pts/"):
+        raise LinkRefused(f"--link {link} is a symlink to {os.readlink(link)}, not a fake robot's pty: "
+                          "not replaced (choose another --link)")
+
+
 def make_link(link: str, target: str) -> None:
-    """Point `link` at `target`, replacing an old (possibly dangling) link atomically."""
+    """Point `link` at `target`, replacing a stale link atomically (the caller holds claim_link's lock)."""
+    _check_replaceable(link)
     tmp = f"{link}.tmp{os.getpid()}"
     if os.path.lexists(tmp):
         os.unlink(tmp)

@@ -11,16 +11,18 @@ Order of events, each rule before anything moves:
 """
 from __future__ import annotations
 
+import builtins
 import math
 import signal
+import sys
 import threading
 from collections.abc import Callable
 
 from simreal.workers.robot import registers as reg
 from simreal.workers.robot.serial_plant import PlantFault, PlantInterrupted, SerialPlant
 
-__all__ = ["run_real_trial", "walk_real", "check_bounds", "timing_fields", "ParamsRefused", "PlantFault",
-           "PlantInterrupted"]
+__all__ = ["run_real_trial", "walk_real", "check_bounds", "timing_fields", "ask_operator", "describe_walk",
+           "ParamsRefused", "PlantFault", "PlantInterrupted"]
 
 
 class ParamsRefused(ValueError):
@@ -47,6 +49,38 @@ def check_bounds(params: dict[str, float], bounds: dict[str, tuple[float, float]
                                 "before anything moves")
         out[name] = value
     return out
+
+
+def ask_operator(prompt: str, input_fn: Callable[[str], str] = input) -> str:
+    """`input_fn(prompt)`, with the prompt's line ended where no terminal echoed the operator's Enter (stdin
+    or stdout not a terminal) or where input ended (EOF: Ctrl-D is not echoed either): what came next, an
+    error or the next prompt, ran on after the prompt on the same line."""
+    try:
+        answer = input_fn(prompt)
+    except EOFError:
+        _end_line(input_fn)
+        raise
+    if not (_isatty(sys.stdin) and _isatty(sys.stdout)):
+        _end_line(input_fn)
+    return answer
+
+
+def describe_walk(sequence) -> str:
+    """A WalkSequence in the operator's words: "a walk of 2 s: 1 s on the spot, then 1 s forward at 0.1 m/s"."""
+    return (f"a walk of {sequence.duration:g} s: {sequence.on_spot_s:g} s on the spot, then {sequence.forward_s:g} s "
+            f"forward at {sequence.forward_speed:g} m/s")
+
+
+def _end_line(input_fn: Callable[[str], str]) -> None:
+    if input_fn is builtins.input:  # the prompt went to stdout; a caller's own input_fn wrote nothing
+        print(flush=True)
+
+
+def _isatty(stream) -> bool:
+    try:
+        return stream is not None and stream.isatty()
+    except ValueError:  # closed
+        return False
 
 
 def walk_real(scenario, params: dict[str, float], port: str, baud: int = 1_000_000, seed: int = 0,
@@ -111,7 +145,8 @@ def run_real_trial(scenario, params: dict[str, float], port: str, baud: int = 1_
     scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
     params = check_bounds(scenario.validate(params), scenario.bounds)
     if confirm:
-        input_fn(f"Real trial of {scenario.name} with {params}: stand the robot up, then press Enter ")
+        ask_operator(f"Real trial of {scenario.name} with {params} ({describe_walk(scenario.sequence)}): "
+                     "stand the robot up, then press Enter ", input_fn)
     interrupt = threading.Event()
     installed = _install_interrupt(interrupt)
     try:
