@@ -373,7 +373,9 @@ class Dispatch(OperatorOps):
     def _op_submit(self, body: dict, handle: int, now: float) -> None:
         spec = self.studies.get(body["study"])
         if spec is None:
-            self._emit(error_reply(handle, "unknown_study", f"unknown study {body['study']!r}; create it first"))
+            known = ", ".join(sorted(self.studies)[:10]) or "none yet"  # a typo, or no optimizer has started
+            self._emit(error_reply(handle, "unknown_study", f"unknown study {body['study']!r} at this broker (its "
+                                   f"studies: {known}); `simreal optimize STUDY` against it creates one"))
             return
         bounds, params = spec["bounds"], body["params"]
         if set(params) != set(bounds):

@@ -73,7 +73,9 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
             last = f" (the last try: {_plain(config_error)})" if config_error is not None else ""
             raise StoppedWaiting(f"stopped before a broker answered at {where}{last}")
         if deadline is not None and time.monotonic() >= deadline:
-            raise BrokerUnavailable(f"cannot open a Zenoh session to the broker: {_plain(config_error)}")
+            raise BrokerUnavailable(f"cannot open a Zenoh session to the broker at {where}: no broker answered "
+                                    f"(is `simreal broker` running there? a wrong address or port?; Zenoh: "
+                                    f"{_plain(config_error)})")
         if deadline is None and not noticed and time.monotonic() - started >= WAIT_NOTICE_S:
             log.warning("no broker answers at %s yet (not started yet, or a wrong address or port?); still "
                         "trying", where)

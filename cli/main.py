@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                 group = top.add_parser(words[0], help=f"{words[0]} commands")
                 groups[words[0]] = group.add_subparsers(dest="subcommand", metavar="KIND", required=True)
             sub = groups[words[0]].add_parser(words[1], help=help_text, description=help_text)
-        sub.set_defaults(_module=module)
+        sub.set_defaults(_module=module, _parser=sub)
         importlib.import_module(module).add_arguments(sub)
     return parser
 
@@ -76,7 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run one subcommand. What a user can cause — a broker not running or gone, a path that does not exist,
     a reader of stdout that went away (`| head`) — ends in one `error: ...` line, not a traceback."""
     try:
-        args = build_parser().parse_args(argv)
+        args, unknown = build_parser().parse_known_args(argv)
+        if unknown:  # the subcommand's usage, not the top level's (parse_args would show `simreal [-h] COMMAND`)
+            args._parser.error(f"unrecognized arguments: {' '.join(unknown)}")
         module = importlib.import_module(args._module)
         return int(module.run(args) or 0)
     except KeyboardInterrupt:

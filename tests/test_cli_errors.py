@@ -17,11 +17,14 @@ def _run(*args: str, **kwargs) -> subprocess.CompletedProcess:
 
 
 def test_optimize_without_a_broker_is_an_error_line_not_a_traceback():
-    out = _run("optimize", "forrester", "--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "1")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    out = _run("optimize", "forrester", "--connect", endpoint, "--timeout", "1")
     assert out.returncode == 1, out
     assert "Traceback" not in out.stderr, out.stderr
-    assert out.stderr.strip().splitlines()[-1].startswith("error: cannot open a Zenoh session to the broker"), \
-        out.stderr
+    # where it looked and the likely reasons, before Zenoh's own words ("Unable to connect to any of [Single(...)]!")
+    assert out.stderr.strip().splitlines()[-1].startswith(
+        f"error: cannot open a Zenoh session to the broker at {endpoint}: no broker answered (is `simreal broker` "
+        "running there?"), out.stderr
 
 
 @pytest.mark.parametrize("via", ["--connect", "SIMREAL_CONNECT"])
@@ -99,3 +102,11 @@ def test_an_endpoint_zenoh_refuses_is_an_error_at_once_not_a_wait_for_ever():
         assert lines[-1].startswith(f"error: Zenoh refuses the configuration to reach the broker at {endpoint}: "
                                     "Endpoints must be of the form"), out.stderr
         assert ".rs:" not in out.stderr and "Traceback" not in out.stderr, out.stderr
+
+
+def test_a_misspelt_flag_shows_the_subcommands_usage_not_the_top_levels():
+    out = subprocess.run([*SIMREAL, "worker", "sim", "--jobz", "2"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    # it showed `usage: simreal [-h] COMMAND ...`, which lists none of the worker's flags
+    assert out.stderr.startswith("usage: simreal worker sim [-h]") and "--jobs JOBS" in out.stderr, out.stderr
+    assert out.stderr.strip().splitlines()[-1] == "simreal worker sim: error: unrecognized arguments: --jobz 2"

@@ -253,6 +253,9 @@ def test_submission_errors_name_the_problem_and_persist_nothing(h):
         _, reply = h.req("submit", **fields)
         assert reply["ok"] is False and reply["code"] == code
         assert not [i for i in h.out if isinstance(i, Persist)]
+    _, reply = h.req("submit", study="nope", fidelity="sim", params={"x1": 0.5}, trial_id="a")
+    # a typo or a study no optimizer has created yet: the error says which studies there are and what creates one
+    assert "unknown study 'nope' at this broker (its studies: s); `simreal optimize STUDY`" in reply["error"], reply
     assert h.submit("a")["existing"] is False
     assert h.submit("a")["existing"] is True  # resubmission after a lost reply
     reply = h.submit("a", x=0.25)
@@ -289,6 +292,13 @@ def test_status_counts_trials_per_study_and_state_and_shows_the_current_trial(h)
     _, status = h.req("status")
     assert status["counts"] == {"s": {"running": 1, "queued": 1}}
     assert [(w["name"], w["current"], w["alive"]) for w in status["workers"]] == [("w", "t1", True)]
+    h.req("heartbeat", worker="w", fidelity="sim", trial_id="t1", attempt=1, progress=0.5, message="repeat 2 of 4")
+    _, status = h.req("status")
+    assert [(w["progress"], w["message"]) for w in status["workers"]] == [(0.5, "repeat 2 of 4")]
+    h.result("w", "t1", 1)
+    _, status = h.req("status")
+    # idle again: no progress of a trial it no longer runs (`status --json` showed 0.5 and the old message)
+    assert [(w["current"], w["progress"], w["message"]) for w in status["workers"]] == [(None, None, None)]
 
 
 def test_restore_gives_running_trials_a_fresh_lease_and_requeues_nothing():

@@ -49,8 +49,8 @@ def test_ctrl_c_during_the_evaluation_walks_stops_quietly(tmp_path):
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 130, err
-    said = [line for line in err.splitlines() if line and not line.startswith("pybullet build time")]
-    assert said == [], err  # "Process SpawnPoolWorker-1:" and a traceback from each walk process before
+    # nothing: "Process SpawnPoolWorker-1:" and a traceback from each walk process before (and pybullet's banner)
+    assert err.strip() == "", err
     assert not (run / "evaluation.json").exists() and not (run / "evaluation_traces.npz").exists()
     deadline = time.monotonic() + 10
     while (alive := [p for p in walkers if _running(p)]) and time.monotonic() < deadline:

@@ -36,11 +36,11 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import pybullet as p
 
 from simreal.workers.gait.joints import JOINT_NAMES, JOINTS, N_JOINTS
 from simreal.workers.gait.plant import CONTROL_DT, JointCommand, SensorState
 from simreal.workers.sim.model import SERVO_SPEED_RAD_S, RobotModelConfig, build_urdf, sole_sphere_centres
+from simreal.workers.sim.quiet_import import pybullet as p
 
 Vec3 = tuple[float, float, float]
 ENCODER_STEP = 2 * np.pi / 4096  # one Dynamixel tick
