@@ -52,6 +52,8 @@ def test_the_robot_worker_without_an_operator_shows_the_trial_hands_it_back_and_
     assert lines[prompt].endswith("Press Enter to walk ") and lines[prompt + 1].startswith("stdin is closed")
     assert "--no-confirm" in stdout, stdout
     assert "stopped after 0 trial(s)" in stdout
+    # pinged at start: a plain file is no serial port, said before any trial (tests/robot/test_board_check.py)
+    assert f"warning: cannot open serial port {tty}" in lines[1], stdout
     assert "Traceback" not in stderr and "stdin is closed" in stderr, stderr
 
 

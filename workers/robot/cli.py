@@ -48,6 +48,27 @@ def port_problem(port: str) -> str | None:
     return None
 
 
+def board_check(port: str, baud: int) -> str:
+    """One line on the CM730 at `port`, pinged once at start: a wrong port, a wrong baud or a board switched off
+    showed only at the first real trial, as its failure. Not an error: the robot may be switched on later (each
+    trial checks it again before anything moves); the servos are not asked, they have no power before a trial."""
+    from simreal.workers.robot.driver import Cm730Driver, LinkError
+
+    if not os.path.exists(port):
+        return f"{port} does not exist yet: the worker waits for it (robot off, or the fake robot not started)"
+    try:
+        driver = Cm730Driver.open(port, baud)
+    except LinkError as exc:
+        return f"warning: {exc}; each trial tries again"
+    try:
+        if driver.ping(reg.CM730_ID):
+            return f"the CM730 (ID {reg.CM730_ID}) answers on {port} at {baud} baud"
+        return (f"warning: no CM730 (ID {reg.CM730_ID}) answers on {port} at {baud} baud (the robot's power off? "
+                "a wrong port or baud?); each trial checks again before anything moves")
+    finally:
+        driver.close()
+
+
 def run(args: argparse.Namespace) -> int:
     from simreal.broker.worker_loop import WorkerRefused, serve
     from simreal.workers.robot.limits import WalkLimits, describe, parse_limit
@@ -89,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"robot worker on {args.port} (safe state {args.safe_state}"
           f"{', no confirmation' if args.no_confirm else ''}; {describe(limits)}; {walk_limits.describe()})",
           flush=True)
+    print(board_check(args.port, args.baud), flush=True)
     try:
         serve("real", worker.evaluate, connect=args.connect, zenoh_config=args.zenoh_config, tasks=["gait"],
               worker_name=args.name, on_ready=worker.on_ready, stop=worker.stop, max_trials=args.max_trials)
