@@ -22,7 +22,7 @@ import socket
 import subprocess
 import sys
 import time
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence, TextIO
 
 if TYPE_CHECKING:  # not imported at run time: a child's boot (`_child_main`) needs no Zenoh
     from simreal.broker.client import Client
@@ -135,6 +135,27 @@ def pid_alive(pid: int) -> bool:
             return stat.read().rsplit(")", 1)[1].split()[0] != "Z"  # the state follows the command's ")"
     except (OSError, IndexError):
         return False
+
+
+def hold_pid_lock(path: str) -> tuple[TextIO | None, str]:
+    """(the open file `path`, flock'd with this pid written in it, "") or, held by another process, (None, the pid
+    it wrote). The lock holds until the file is closed and is released by the OS however this process ends: a
+    stale lock file of a killed process is no lock."""
+    import fcntl
+
+    lock = open(path, "a+")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.seek(0)
+        holder = lock.read().strip() or "?"
+        lock.close()
+        return None, holder
+    lock.seek(0)
+    lock.truncate()
+    lock.write(f"{os.getpid()}\n")
+    lock.flush()
+    return lock, ""
 
 
 def start_broker(port: int, ledger: str, *extra: str, log_path: str | None = None) -> subprocess.Popen:

@@ -379,20 +379,11 @@ def _lock_run_folder(out: Path):
     """The open lock file of DIR (held until closed, released by the OS when this process dies), or what
     holds it. One run per folder: a second `simreal run --out DIR` rewrote DIR/study.toml and run.json, what
     the running run resumes from, before its broker found the ledger in use."""
-    import fcntl
+    from simreal.broker.processes import hold_pid_lock
 
-    lock = open(out / RUN_LOCK, "a+")
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        lock.seek(0)
-        holder = lock.read().strip() or "?"
-        lock.close()
+    lock, holder = hold_pid_lock(str(out / RUN_LOCK))
+    if lock is None:
         return f"{out} is in use by another simreal run (pid {holder}); stop it first, or choose another --out"
-    lock.seek(0)
-    lock.truncate()
-    lock.write(f"{os.getpid()}\n")
-    lock.flush()
     return lock
 
 

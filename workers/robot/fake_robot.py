@@ -30,7 +30,6 @@ On exit the link is removed only if it still points to this fake robot's pty.
 from __future__ import annotations
 
 import errno
-import fcntl
 import os
 import select
 import threading
@@ -39,6 +38,7 @@ import tty
 from dataclasses import dataclass, field
 from typing import TextIO
 
+from simreal.broker.processes import hold_pid_lock
 from simreal.workers.robot.emulated import EmulatedRobot
 from simreal.workers.robot.physics_clock import PhysicsClock
 
@@ -68,21 +68,12 @@ def claim_link(link: str) -> TextIO:
         raise LinkRefused(f"--link {link}: the folder {folder} {what}")
     _check_replaceable(link)
     try:
-        lock = open(os.path.join(os.path.realpath(folder), os.path.basename(link)) + ".lock", "a+")
+        lock, holder = hold_pid_lock(os.path.join(os.path.realpath(folder), os.path.basename(link)) + ".lock")
     except OSError as exc:
         raise LinkRefused(f"--link {link}: cannot create its lock file: {exc.strerror}") from None
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        lock.seek(0)
-        holder = lock.read().strip() or "?"
-        lock.close()
+    if lock is None:
         raise LinkRefused(f"--link {link} is in use by another fake robot (pid {holder}); stop it first, "
-                          "or choose another --link") from None
-    lock.seek(0)
-    lock.truncate()
-    lock.write(f"{os.getpid()}\n")
-    lock.flush()
+                          "or choose another --link")
     return lock
 
 
