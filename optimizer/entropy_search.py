@@ -28,9 +28,9 @@ from .gp import Posterior
 from .representers import log_expected_improvement, sample_representers
 
 _CHUNK = 256
-# |s_k| above this puts log p'_k below log p_k − 5e7 + 2.5e4: p'_k is 0 beside any representer of moderate slope,
-# clipped or not, and s² stays finite in float32 (a cost of 1e20 told to a GP with σ ≈ 25 gave s ≈ 1e19, s² = inf, ΔH = NaN: no candidate had a finite
-# gain, and the study could not go on).
+# |s_k| above this puts log p'_k below log p_k − 5e7 + 2.5e4: p'_k is 0 beside any representer of moderate
+# slope, clipped or not, and s² stays finite in float32 (a cost of 1e20 told to a GP with σ ≈ 25 gave s ≈ 1e19,
+# s² = inf, ΔH = NaN: no candidate had a finite gain, and the study could not go on).
 _MAX_SLOPE = 1e4
 
 

@@ -280,7 +280,8 @@ def test_a_walk_sequence_that_would_not_end_or_is_misspelt_is_refused(sequence, 
 def test_a_walk_faster_than_the_gait_walks_is_refused(speed):
     # the gait clips its command at 0.6 m/s: the study would walk slower than it says
     with pytest.raises(StudyError, match=rf"task\.sequence\.forward_speed .*the gait's top speed\), got {speed}"):
-        parse_study(GAIT.replace('scenario = "ankle2d"', f'scenario = "ankle2d"\nsequence = {{ forward_speed = {speed} }}'))
+        parse_study(GAIT.replace('scenario = "ankle2d"',
+                                 f'scenario = "ankle2d"\nsequence = {{ forward_speed = {speed} }}'))
 
 
 def test_the_walk_sequence_accepts_what_walk_sequence_has_up_to_the_longest_phase():
