@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import fcntl
 import logging
 import math
 import os
@@ -12,6 +11,7 @@ import sys
 import zenoh
 
 from simreal.broker.common_cli import stop_on_signals
+from simreal.broker.processes import hold_pid_lock
 from simreal.broker.server import Broker
 from simreal.broker.zconfig import DEFAULT_ENDPOINT, broker_config
 
@@ -65,26 +65,25 @@ def run(args: argparse.Namespace) -> int:
     # ledger reached through a symlink is the same ledger.
     lock_path = os.path.realpath(args.ledger) + ".lock"
     try:
-        lock = open(lock_path, "a+")
+        lock, holder = hold_pid_lock(lock_path)
     except OSError as exc:
         print(f"error: ledger {args.ledger}: cannot create its lock file {lock_path}: {exc.strerror}",
               file=sys.stderr)
         return 2
-    try:
-        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        lock.seek(0)
-        print(f"error: ledger {args.ledger} is in use by another broker (pid {lock.read().strip() or '?'})",
-              file=sys.stderr)
-        lock.close()
+    if lock is None:
+        print(f"error: ledger {args.ledger} is in use by another broker (pid {holder})", file=sys.stderr)
         return 2
-    lock.seek(0)
-    lock.truncate()
-    lock.write(str(os.getpid()))
-    lock.flush()
+    if args.connect:
+        where = f"a client of {', '.join(args.connect)}" + (f", listening on {', '.join(args.listen)}"
+                                                            if args.listen else "")
+    else:
+        where = f"listening on {', '.join(args.listen or [DEFAULT_ENDPOINT])}"
+    if args.zenoh_config:
+        where += f" (and as {args.zenoh_config} says)"
     stop = stop_on_signals()
     try:
-        Broker(args.ledger, config, lease=args.lease, max_attempts=args.max_attempts, sync=args.sync).run(stop)
+        Broker(args.ledger, config, lease=args.lease, max_attempts=args.max_attempts, sync=args.sync,
+               where=where).run(stop)
     except sqlite3.DatabaseError as exc:
         print(f"error: ledger {args.ledger}: {exc}", file=sys.stderr)
         return 2

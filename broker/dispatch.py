@@ -53,6 +53,32 @@ log = logging.getLogger("simreal.broker.dispatch")
 __all__ = ["Dispatch", "Event", "Instruction", "Log", "Persist", "PersistStudy", "Reply", "Request", "Tick", "Trial",
            "WorkerAlive", "WorkerGone"]
 
+def _flat(spec: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(spec, dict) or not spec:
+        return {prefix: spec}
+    out: dict[str, Any] = {}
+    for key, value in spec.items():
+        out.update(_flat(value, f"{prefix}.{key}" if prefix else str(key)))
+    return out
+
+
+def spec_differences(ledger: dict, asked: dict, most: int = 3) -> str:
+    """What differs between the ledger's spec of a study and the one asked for, key by key ("task.sequence.forward_s
+    2 on the ledger, not set here"): a refused create_study said only "a different spec", and the usual cause is a
+    restart without the --set that created the study."""
+    old, new = _flat(ledger), _flat(asked)
+    said = [f"{key} {_said(old, key)} on the ledger, {_said(new, key)} here"
+            for key in sorted(set(old) | set(new)) if old.get(key, _UNSET) != new.get(key, _UNSET)]
+    return "; ".join(said[:most]) + ("; ..." if len(said) > most else "") if said else "the same keys, other types"
+
+
+_UNSET = object()
+
+
+def _said(flat: dict[str, Any], key: str) -> str:
+    return "not set" if key not in flat else json.dumps(flat[key])[:80]
+
+
 class Dispatch(OperatorOps):
     def __init__(self, lease: float = 3.0, max_attempts: int = 3, death_grace: float = 1.0,
                  presence: float = 3.0) -> None:
@@ -363,7 +389,8 @@ class Dispatch(OperatorOps):
             if json.dumps(old, sort_keys=True) == json.dumps(spec, sort_keys=True):
                 self._emit(Reply(handle, {"ok": True, "created": False}))
             else:
-                self._emit(error_reply(handle, "conflict", f"study {name!r} exists with a different spec"))
+                self._emit(error_reply(handle, "conflict", f"study {name!r} exists with a different spec ("
+                                       f"{spec_differences(old, spec)})"))
             return
         self.studies[name] = spec
         self._emit(PersistStudy(name, spec, now))

@@ -31,8 +31,9 @@ BATCH = 64  # events per group commit
 
 class Broker:
     def __init__(self, ledger_path: str, config: zenoh.Config, lease: float = 3.0, max_attempts: int = 3,
-                 sync: str = "normal") -> None:
+                 sync: str = "normal", where: str = "") -> None:
         self.ledger_path = ledger_path
+        self.where = where  # the endpoints, for the log: what an operator checks after --listen tcp/0.0.0.0:7447
         self.config = config
         self.dispatch = Dispatch(lease=lease, max_attempts=max_attempts)
         self.sync = sync
@@ -58,7 +59,7 @@ class Broker:
             queryable = session.declare_queryable(keys.RPC_ALL, self._on_query)
             alive = session.liveliness().declare_subscriber(keys.ALIVE_ALL, self._on_alive, history=True)
             self.ready.set()
-            log.info("broker ready (pid %d)", os.getpid())
+            log.info("broker ready (pid %d)%s", os.getpid(), f" {self.where}" if self.where else "")
             try:
                 self._loop(ledger, stop)
             finally:

@@ -24,7 +24,7 @@ RETRY_S = 1.0  # between two looks for a broker that stopped answering
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("study", help="a shipped study's name (ankle2d, arm_ankle4d, forrester) or a .toml path")
     add_connection(parser)
-    parser.add_argument("--out", metavar="DIR", type=Path, help="write result.json here")
+    parser.add_argument("--out", metavar="DIR", type=Path, help="write result.json and study.toml (the study as run, with its --set overrides) here")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a study key, e.g. --set termination.max_iterations=30 (repeatable)")
@@ -48,6 +48,10 @@ def run(args: argparse.Namespace) -> int:
     except StudyError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    if args.out is not None:  # the study as run, its --set overrides in it: what `simreal report DIR` reads
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "study.toml.tmp").write_text(study.source)
+        (args.out / "study.toml.tmp").replace(args.out / "study.toml")
     limit_blas_threads(1)  # small matrices: one BLAS thread is 2–3× faster on a loaded machine (threads.py)
     stop = stop_on_signals()
     with Client(args.connect, args.zenoh_config, timeout=args.timeout) as client:
@@ -58,8 +62,8 @@ def run(args: argparse.Namespace) -> int:
             if err.code != "conflict" or "spec" not in str(err):
                 raise
             # create_study's conflict: the study's bounds or task (a --set of task.*) differ from the ledger's
-            print(f"error: {err} on this broker's ledger (other bounds or another task): give this study another "
-                  f"name (--set name=NAME) or start the broker on another ledger", file=sys.stderr)
+            print(f"error: {err} on this broker's ledger: to resume it, give the --set overrides that created it; "
+                  f"for a new study, another name (--set name=NAME) or the broker on another ledger", file=sys.stderr)
             return 1
     print(json.dumps(result, indent=2))
     return 0

@@ -151,10 +151,11 @@ def _check_result(result: dict[str, Any], path: Path, study: Study) -> None:
     recommendation and refusals as they are, so a garbled or hand-edited file, or one of another study, must
     not end in a traceback or in a table of wrong numbers."""
     def bad(what: str) -> RunError:
-        return RunError(f"{path}: {what} (a damaged result.json; moved aside, the report recommends from the ledger)")
+        return RunError(f"{path}: {what} (a damaged result.json? moved aside, the report recommends from the ledger)")
 
-    if "study" in result and result["study"] != study.name:
-        raise bad(f"written for study {result['study']!r}, not for {study.name!r} of study.toml")
+    if "study" in result and result["study"] != study.name:  # more likely study.toml is not the study as run
+        raise RunError(f"{path} is of study {result['study']!r}, and study.toml is study {study.name!r}: put the "
+                       f"study as run in study.toml (`simreal optimize --out DIR` writes it, with its --set overrides)")
     told = result.get("iterations")
     if told is not None and (isinstance(told, bool) or not isinstance(told, int) or told < 0):
         raise bad(f"iterations {told!r} is not a count")
@@ -177,6 +178,11 @@ def _check_result(result: dict[str, Any], path: Path, study: Study) -> None:
     for key in ("predicted_cost", "predicted_std"):
         if not finite_number(rec.get(key)):
             raise bad(f"recommendation's {key} {rec.get(key)!r} is not a finite number")
+
+
+def _canonical(spec: Any) -> str:
+    """A spec as the ledger holds it (JSON: tuples become lists), in one key order."""
+    return json.dumps(json.loads(json.dumps(spec)), sort_keys=True)
 
 
 def _trial_row(trial: Any) -> TrialRow:
@@ -228,6 +234,15 @@ def load_run(run_dir: Path | str) -> RunData:
     if not rows and others and study.name not in others:  # not "no trial yet": another study's ledger
         raise RunError(f"{ledger_path} holds no study {study.name!r} (it holds {', '.join(map(repr, others))}): "
                        f"{study_path} is not the study this ledger ran")
+    ran = studies.get(study.name)
+    if ran is not None and _canonical(ran) != _canonical(study.broker_spec()):
+        # e.g. the shipped study file for a run with --set task.sequence.forward_s=2: the report walked the shipped
+        # 10 s walk and compared it with the model of 5 s walks (its "improvement" figures were of another task)
+        from simreal.broker.dispatch import spec_differences
+
+        raise RunError(f"{study_path} is not the study this ledger ran ({spec_differences(ran, study.broker_spec())}):"
+                       f" put the study as run in study.toml (`simreal optimize --out DIR` writes it, with its --set "
+                       f"overrides)")
     missing = sorted({n for t in rows for n in study.param_names if n not in t.params})
     if missing:  # the same name, other parameters: the posterior would be built over the wrong space
         raise RunError(f"{ledger_path}: trials of study {study.name!r} have no value for {', '.join(missing)}: "

@@ -33,6 +33,8 @@ def test_a_second_broker_on_the_same_ledger_and_a_garbage_ledger_are_refused(clu
     cluster.start_broker()
     with cluster.client() as c:
         c.create_study("s", STUDY)
+    # its log says where it listens: what an operator checks after --listen tcp/0.0.0.0:7447
+    assert f"broker ready (pid {cluster.broker.pid}) listening on {cluster.endpoint}\n" in cluster.logs_text()
     out = cluster.cli("broker", "--ledger", cluster.ledger, "--listen", endpoint(free_port()), timeout=20)
     assert out.returncode == 2 and f"in use by another broker (pid {cluster.broker.pid})" in out.stderr
     garbage = cluster.tmp / "garbage.sqlite"

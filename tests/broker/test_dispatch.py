@@ -509,3 +509,15 @@ def test_finished_since_a_time_gives_only_the_trials_finished_after_it_also_when
     h.pull("w")
     h.result("w", "t4", 1)
     assert [r["trial_id"] for r in h.reply(handle)["records"]] == ["t4"]
+
+
+def test_a_study_created_again_with_another_spec_is_refused_with_what_differs(h):
+    from simreal.broker.dispatch import spec_differences
+
+    _, reply = h.req("create_study", study="s", spec={**SPEC, "task": {"sequence": {"forward_s": 2}}})
+    assert reply["ok"] is False and reply["code"] == "conflict", reply
+    assert "study 's' exists with a different spec (" in reply["error"], reply
+    assert "task.sequence.forward_s not set on the ledger, 2 here" in reply["error"], reply
+    many = spec_differences({"a": 1, "b": {"c": 2}}, {"a": 2, "b": {"c": 3, "d": 4}, "e": 5}, most=2)
+    assert many == 'a 1 on the ledger, 2 here; b.c 2 on the ledger, 3 here; ...', many
+    assert spec_differences({"a": 1}, {"a": 1.0}) == "the same keys, other types"

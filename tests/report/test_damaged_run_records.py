@@ -108,8 +108,9 @@ def test_non_finite_cycle_counts_are_left_out_of_the_timing_row_and_named(tmp_pa
 
 
 def test_a_study_toml_that_is_not_the_ledgers_is_an_error_line(tmp_path: Path, capsys) -> None:
-    """study.toml put in by hand (`simreal optimize --out DIR` leaves it to the operator): another study's name
-    is not "no trial yet", and the same name with other parameters is not a KeyError."""
+    """study.toml put in by hand: another study's name is not "no trial yet", the same name with other parameters
+    is not a KeyError, and the same parameters with another task (the shipped file for a run with --set) are not
+    reported as if the run had walked the shipped walk."""
     out = _run_copy(tmp_path)
     study = (out / "study.toml").read_text()
     (out / "study.toml").write_text(study.replace('name = "ankle2d"', 'name = "ankle2d_b"'))
@@ -120,6 +121,14 @@ def test_a_study_toml_that_is_not_the_ledgers_is_an_error_line(tmp_path: Path, c
     assert simreal_main(["report", str(out), "--no-walks"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and "ankle_roll.p" in err and "Traceback" not in err, err
+    assert "[task.sequence]" not in study  # the shipped run walked the scenario's default sequence
+    (out / "study.toml").write_text(study.replace('scenario = "ankle2d"', 'scenario = "ankle2d"\n\n'
+                                                  '[task.sequence]\nforward_s = 2'))
+    assert simreal_main(["report", str(out), "--no-walks"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {out / 'study.toml'} is not the study this ledger ran (task.sequence.forward_s "
+                          "not set on the ledger, 2 here)"), err
+    assert "`simreal optimize --out DIR` writes it" in err and not (out / "report.md").exists()
 
 
 def test_done_trials_with_non_finite_gains_are_named_not_told(tmp_path: Path, capsys) -> None:

@@ -413,3 +413,21 @@ def test_the_papers_walk_is_within_the_default_walk_limits():
 
     for name in ("ankle2d", "arm_ankle4d"):
         assert WalkLimits().problem(get_scenario(name).sequence) is None
+
+
+def test_an_operators_stop_mid_walk_says_at_the_robot_how_the_study_goes_on(fake_robot_factory):
+    """SIGINT mid-walk: the trial is interrupted, never re-run by itself, and the optimizer waits for an operator's
+    retry or abandon; the robot worker's own line says so (only the optimizer's log did)."""
+    from simreal.broker.worker_loop import TrialInterrupted
+
+    fake = fake_robot_factory("--backend", "simple")
+    said: list[str] = []
+    worker = RobotWorker(str(fake.link), confirm=False, safe_state="torque-off", realtime=False, say=said.append)
+    ctx = _ctx({"ankle_tilt.p": 0.2, "ankle_tilt.d": 0.0})
+    ctx.task = {"scenario": "ankle2d", "sequence": {"on_spot_s": 3.0, "forward_s": 0.0}}
+    threading.Timer(2.0, worker.on_signal, args=(signal.SIGINT,)).start()  # as the handler would, mid-walk
+    with pytest.raises(TrialInterrupted, match="stopped by SIGINT"):
+        worker.evaluate(ctx)
+    line = next(text for text in said if text.startswith(f"real trial {ctx.trial_id} interrupted: stopped by SIGINT"))
+    assert f"`simreal trials retry {ctx.trial_id}` walks it again" in line, said
+    assert f"`simreal trials abandon {ctx.trial_id}`" in line and worker.stop.is_set()

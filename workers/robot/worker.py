@@ -132,7 +132,12 @@ class RobotWorker:
         except PlantInterrupted as exc:
             self.needs_reset = "the last trial was interrupted"
             reason = self.interrupt_reason if self.interrupt.is_set() else "cancelled by the broker"
-            self._finished(ctx, "interrupted", f"{reason}: {exc}")
+            # an operator's stop holds the study up until someone decides (the optimizer waits): say how, here
+            # at the robot, where the optimizer's log that says so is not read
+            then = "" if not self.interrupt.is_set() else (
+                f"; never re-run by itself: `simreal trials retry {ctx.trial_id}` walks it again, `simreal trials "
+                f"abandon {ctx.trial_id}` lets the study go on without it")
+            self._finished(ctx, "interrupted", f"{reason}: {exc}{then}")
             raise TrialInterrupted(f"{reason}: {exc}") from None
         except PlantFault as exc:
             self.needs_reset = f"the last trial failed ({exc})"
