@@ -11,6 +11,7 @@ import sys
 import zenoh
 
 from simreal.broker.common_cli import stop_on_signals
+from simreal.broker.link import plain_zenoh_error
 from simreal.broker.processes import hold_pid_lock
 from simreal.broker.server import Broker
 from simreal.broker.zconfig import DEFAULT_ENDPOINT, broker_config
@@ -88,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: ledger {args.ledger}: {exc}", file=sys.stderr)
         return 2
     except zenoh.ZError as exc:
-        print(f"error: cannot start the Zenoh session (is the endpoint in use?): {exc}", file=sys.stderr)
+        print(f"error: cannot start the Zenoh session (is the endpoint in use?): {plain_zenoh_error(exc)}",
+              file=sys.stderr)
         return 2
     finally:
         lock.close()

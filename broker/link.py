@@ -70,12 +70,12 @@ def open_session(connect: Any, zenoh_config: str | None, deadline: float | None,
         except zenoh.ZError as exc:
             config_error = exc
         if stop is not None and stop.is_set():
-            last = f" (the last try: {_plain(config_error)})" if config_error is not None else ""
+            last = f" (the last try: {plain_zenoh_error(config_error)})" if config_error is not None else ""
             raise StoppedWaiting(f"stopped before a broker answered at {where}{last}")
         if deadline is not None and time.monotonic() >= deadline:
             raise BrokerUnavailable(f"cannot open a Zenoh session to the broker at {where}: no broker answered "
                                     f"(is `simreal broker` running there? a wrong address or port?; Zenoh: "
-                                    f"{_plain(config_error)})")
+                                    f"{plain_zenoh_error(config_error)})")
         if deadline is None and not noticed and time.monotonic() - started >= WAIT_NOTICE_S:
             log.warning("no broker answers at %s yet (not started yet, or a wrong address or port?); still "
                         "trying", where)
@@ -88,12 +88,12 @@ def _zenoh_message(error: Exception) -> str:
     """The message inside a Zenoh configuration error (`Json5Err(Message { msg: "..." ...`), without the Rust
     source locations."""
     found = re.search(r'msg: "(.*?)(?: at \S+\.rs:\d+\.?)?"', str(error))
-    return found.group(1) if found else _plain(error)
+    return found.group(1) if found else plain_zenoh_error(error)
 
 
-def _plain(error: Exception | None) -> str:
-    """Zenoh's error text without the Rust source location it ends with (" at /root/.cargo/...rs:447.")."""
-    return re.sub(r"\s+at \S+\.rs:\d+\.?\s*$", "", str(error))
+def plain_zenoh_error(error: Exception | None) -> str:
+    """Zenoh's error text without the Rust source locations in it (" at /root/.cargo/...rs:447.")."""
+    return re.sub(r"\s+at \S+\.rs:\d+\.?", "", str(error)).strip()
 
 
 def call_once(session: zenoh.Session, op: str, fields: dict, timeout: float) -> dict | None:

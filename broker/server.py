@@ -50,12 +50,13 @@ class Broker:
         self._events.put(("alive", sample))
 
     def run(self, stop: threading.Event) -> None:
-        ledger = Ledger(self.ledger_path, sync=self.sync)
-        studies, trials = ledger.load()
-        self.dispatch.load(studies, trials, time.time())
-        log.info("ledger %s: %d studies, %d trials", self.ledger_path, len(studies), len(trials))
-        session = zenoh.open(self.config)
+        session = zenoh.open(self.config)  # before the ledger: a port in use leaves no new ledger file behind
+        ledger: Ledger | None = None
         try:
+            ledger = Ledger(self.ledger_path, sync=self.sync)
+            studies, trials = ledger.load()
+            self.dispatch.load(studies, trials, time.time())
+            log.info("ledger %s: %d studies, %d trials", self.ledger_path, len(studies), len(trials))
             queryable = session.declare_queryable(keys.RPC_ALL, self._on_query)
             alive = session.liveliness().declare_subscriber(keys.ALIVE_ALL, self._on_alive, history=True)
             self.ready.set()
@@ -70,7 +71,8 @@ class Broker:
                 query.drop()
             self._queries.clear()
             session.close()
-            ledger.close()
+            if ledger is not None:
+                ledger.close()
 
     def _loop(self, ledger: Ledger, stop: threading.Event) -> None:
         next_tick = time.time() + TICK

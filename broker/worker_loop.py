@@ -29,6 +29,7 @@ from simreal.protocol.messages import ASSIGNMENT, REQUESTS, ProtocolError, task_
 
 log = logging.getLogger("simreal.worker")
 RELEASE_REASON = "the worker was stopped before it started the trial"
+SILENCE_NOTICE_S = 10.0  # a broker restart on its ledger takes a second or two; longer, the worker says so
 SIM_STOPPED_REASON = "the worker was stopped mid-simulation"
 # Seconds a stopped worker keeps re-delivering the result of a real trial that the broker has not answered
 # (it is restarting, or the network is down): the robot walked it, and a result given up here is a trial
@@ -126,17 +127,41 @@ class _Worker:
         self.connect, self.zenoh_config, self.stop = connect, zenoh_config, stop
         self.heartbeat, self.pull_wait = heartbeat, pull_wait
         self.current: TrialContext | None = None
+        self._silent_since: float | None = None  # since when the broker has not answered a call (None: it has)
+        self._said_silent = False
         self.session = None
         self._done = threading.Event()  # ends the heartbeat thread
 
     def _call(self, op: str, fields: dict, hold: float = 0.0) -> dict | None:
         """One try; None when the broker did not answer (it is restarting or gone)."""
         try:
-            return call_once(self.session, op, fields, timeout=2.0 + hold)
+            reply = call_once(self.session, op, fields, timeout=2.0 + hold)
         except BrokerError as exc:
             if exc.code == "refused":
                 raise WorkerRefused(str(exc)) from None
+            self._heard()
             raise
+        if reply is None:
+            self._unanswered()
+        else:
+            self._heard()
+        return reply
+
+    def _unanswered(self) -> None:
+        """Say once per outage, after SILENCE_NOTICE_S, that the broker does not answer: a worker that went on
+        in silence for minutes looked as if it had hung (it keeps trying, and loses nothing)."""
+        now = time.monotonic()
+        if self._silent_since is None:
+            self._silent_since = now
+        elif not self._said_silent and now - self._silent_since >= SILENCE_NOTICE_S:
+            self._said_silent = True
+            log.warning("the broker does not answer (for %.0f s: restarting, or gone?); the %s worker %s keeps "
+                        "trying", now - self._silent_since, self.fidelity, self.name)
+
+    def _heard(self) -> None:
+        if self._said_silent:
+            log.warning("the broker answers again, after %.0f s", time.monotonic() - (self._silent_since or 0.0))
+        self._silent_since, self._said_silent = None, False
 
     def _beat(self) -> None:
         while not self._done.wait(self.heartbeat):

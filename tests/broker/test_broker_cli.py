@@ -37,6 +37,11 @@ def test_a_second_broker_on_the_same_ledger_and_a_garbage_ledger_are_refused(clu
     assert f"broker ready (pid {cluster.broker.pid}) listening on {cluster.endpoint}\n" in cluster.logs_text()
     out = cluster.cli("broker", "--ledger", cluster.ledger, "--listen", endpoint(free_port()), timeout=20)
     assert out.returncode == 2 and f"in use by another broker (pid {cluster.broker.pid})" in out.stderr
+    # its port in use: said without Zenoh's Rust source paths, and no new ledger left behind (it was made first)
+    other = cluster.tmp / "other.sqlite"
+    out = cluster.cli("broker", "--ledger", str(other), "--listen", cluster.endpoint, timeout=20)
+    assert out.returncode == 2 and "Address already in use" in out.stderr and ".rs:" not in out.stderr, out.stderr
+    assert not other.exists() and not (cluster.tmp / "other.sqlite-wal").exists()
     garbage = cluster.tmp / "garbage.sqlite"
     garbage.write_bytes(b"not a database" * 100)
     out = cluster.cli("broker", "--ledger", str(garbage), "--listen", endpoint(free_port()), timeout=20)
