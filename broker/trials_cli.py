@@ -64,10 +64,14 @@ def parse_params_arg(text: str) -> dict[str, float]:
     return params
 
 
+# the columns of `trials list`; ATTEMPTS counts every attempt, one handed back unstarted too (`trials show` says which)
+LIST_HEAD = f"{'TRIAL':22} {'STUDY':16} {'FIDEL':5} {'STATE':11} {'ATTEMPTS':>8} {'COST':>12} PARAMETERS"
+
+
 def _line(r: TrialRecord) -> str:
     params = format_params(r.params)
     cost = "" if r.cost is None else f"{r.cost:.6g}"
-    return f"{r.trial_id:22} {r.study:16} {r.fidelity:5} {r.state:11} {len(r.attempts):>3} {cost:>12} {params}"
+    return f"{r.trial_id:22} {r.study:16} {r.fidelity:5} {r.state:11} {len(r.attempts):>8} {cost:>12} {params}"
 
 
 def _when(t: float | None) -> str:
@@ -203,7 +207,7 @@ def _run(c: Client | LedgerReader, args: argparse.Namespace) -> int:
         if args.json:
             print(strict_json([r.to_dict() for r in records]))
         else:
-            print("\n".join(_line(r) for r in records) if records else "no trials")
+            print("\n".join([LIST_HEAD] + [_line(r) for r in records]) if records else "no trials")
     elif args.action == "show":
         record = c.get(args.trial_id)
         print(strict_json(record.to_dict()) if args.json else _show(record))

@@ -41,6 +41,9 @@ def test_status_list_show_export_and_submit(cluster):
 
     listing = cluster.cli("trials", "list", "--study", "s", *ep).stdout
     assert all(t in listing for t in tids)
+    head, first = listing.splitlines()[:2]  # the columns are named, and line up with the rows
+    assert head.split() == ["TRIAL", "STUDY", "FIDEL", "STATE", "ATTEMPTS", "COST", "PARAMETERS"], head
+    assert first.index(" done ") == head.index(" STATE") and first.split()[4] == "1", (head, first)
     shown = cluster.cli("trials", "show", tids[0], *ep).stdout
     assert "attempts:" in shown and "fw-1" in shown
     # times as local dates, not Unix seconds: "created: 2026-12-22 09:18:35.810+00:00"
