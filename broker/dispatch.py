@@ -442,6 +442,7 @@ class Dispatch(OperatorOps):
             return
         worker = self._worker(body["worker"], body["fidelity"], now)
         worker.host, worker.pid, worker.tasks = body["host"], body["pid"], body["tasks"]
+        worker.note = body["message"]
         self._emit(Reply(handle, {"ok": True, "lease": self.lease_s}))
 
     def _op_next(self, body: dict, handle: int, now: float) -> None:
@@ -451,7 +452,7 @@ class Dispatch(OperatorOps):
         if fidelity == "real" and not self._claim_real(name, handle, now):
             return
         worker = self._worker(name, fidelity, now)
-        worker.tasks = body["tasks"]
+        worker.tasks, worker.note = body["tasks"], None
         for trial_id, lease in list(self.leases.items()):
             if lease.worker == name:  # one trial at a time: a worker that pulls has given this one up
                 self._lose(self.trials[trial_id], f"worker {name} pulled again without delivering", now)

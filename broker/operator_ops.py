@@ -87,7 +87,7 @@ class OperatorOps:
         workers = [{"name": w.name, "fidelity": w.fidelity, "alive": self._present(w.name, now), "current": w.current,
                     # an idle worker has no progress: its last trial's stayed behind in the record
                     "progress": w.progress if w.current else None, "message": w.message if w.current else None,
-                    "host": w.host, "pid": w.pid, "tasks": w.tasks,
+                    "host": w.host, "pid": w.pid, "tasks": w.tasks, "note": w.note,
                     "last_seen_s": round(now - w.last_seen, 3) if w.last_seen else None}
                    for w in sorted(self.workers.values(), key=lambda w: w.name)]
         self._emit(Reply(handle, {"ok": True, "workers": workers, "counts": counts, "robot": self.real_holder,

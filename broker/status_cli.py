@@ -18,8 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _alive(worker: dict, lease: float | None) -> str:
     """yes, no, or silent: alive at the broker (its liveliness token is there) but it has sent nothing for
     longer than a lease, though a live worker pulls or heartbeats several times a lease: frozen (SIGSTOP),
-    hung, or a robot worker waiting for its serial port (it pulls nothing meanwhile; at its operator's prompt it
-    holds a trial and heartbeats, "waiting for the operator"). The token alone cannot tell."""
+    hung. The token alone cannot tell. (A robot worker waiting for its serial port says so in its hellos, at its
+    operator's prompt in its heartbeats: "waiting for the robot on ...", "waiting for the operator".)"""
     if not worker["alive"]:
         return "no"
     seen = worker.get("last_seen_s")
@@ -34,7 +34,7 @@ def format_status(status: dict) -> str:
     lines = [f"robot worker: {status.get('robot') or '-'}    lease: {status.get('lease')} s", "",
              f"{'WORKER':32} {'FIDELITY':8} {'ALIVE':6} {'SEEN':10} {'CURRENT':22} {'TASKS':20} PROGRESS"]
     for w in status["workers"]:
-        progress = f"{100 * w['progress']:.0f}%" if w["current"] else ""
+        progress = f"{100 * w['progress']:.0f}%" if w["current"] else w.get("note") or ""
         if w.get("message") and w["current"]:
             progress += f" {w['message']}"
         tasks = ",".join(w.get("tasks") or ["any"])  # what it takes: trials of other tasks wait for another

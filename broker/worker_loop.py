@@ -129,6 +129,7 @@ class _Worker:
         self.current: TrialContext | None = None
         self._silent_since: float | None = None  # since when the broker has not answered a call (None: it has)
         self._said_silent = False
+        self._waiting_said, self._waiting_at = "", 0.0  # the last reason not to pull told to the broker, and when
         self.session = None
         self._done = threading.Event()  # ends the heartbeat thread
 
@@ -146,6 +147,18 @@ class _Worker:
         else:
             self._heard()
         return reply
+
+    def _hello(self, message: str | None = None) -> dict | None:
+        return self._call("hello", {"worker": self.name, "fidelity": self.fidelity, "host": socket.gethostname()[:256],
+                                    "pid": os.getpid(), "tasks": self.tasks, "message": message})
+
+    def _say_waiting(self, why: str) -> None:
+        """A hello with `why`, at most once a heartbeat period: it keeps the worker seen, with its reason in
+        `simreal status`, where a worker that pulled nothing for a lease looked frozen."""
+        now = time.monotonic()
+        if why != self._waiting_said or now - self._waiting_at >= self.heartbeat:
+            self._hello(why[:256])
+            self._waiting_said, self._waiting_at = why, now
 
     def _unanswered(self) -> None:
         """Say once per outage, after SILENCE_NOTICE_S, that the broker does not answer: a worker that went on
@@ -223,9 +236,7 @@ class _Worker:
         beat.start()
         try:
             while not self.stop.is_set():  # hello until answered
-                hello = self._call("hello", {"worker": self.name, "fidelity": self.fidelity,
-                                             "host": socket.gethostname()[:256], "pid": os.getpid(),
-                                             "tasks": self.tasks})
+                hello = self._hello()
                 if hello is not None:
                     # at least four heartbeats per lease, so one or two lost ones do not cost the attempt
                     self.heartbeat = min(self.heartbeat, float(hello.get("lease", self.heartbeat * 4)) / 4)
@@ -234,7 +245,11 @@ class _Worker:
             log.info("worker %s serving %s trials", self.name, self.fidelity)
             while not self.stop.is_set() and (max_trials is None or served < max_trials):
                 if self.on_ready is not None:
-                    self.on_ready()
+                    waiting = self.on_ready()
+                    if isinstance(waiting, str):  # not ready to pull (a robot worker without its port): say why
+                        self._say_waiting(waiting)
+                        self.stop.wait(0.5)
+                        continue
                 reply = self._call("next", {"worker": self.name, "fidelity": self.fidelity,
                                             "wait": self.pull_wait, "tasks": self.tasks}, hold=self.pull_wait)
                 if reply is None:
@@ -293,6 +308,8 @@ def serve(fidelity: str = "sim", evaluate: Callable[[TrialContext], dict] | None
           tasks: list[str] | None = None) -> int:
     """Serve trials of `fidelity` with `evaluate` until `stop` is set (or `max_trials` are done); of the task
     descriptors `tasks` only (e.g. ["gait"]; None: any), so that trials this worker cannot run go to one that can.
+    `on_ready()` runs before each pull; a string it returns is why the worker cannot pull yet (a robot worker
+    without its port): told to the broker in a hello, `simreal status` shows it, and on_ready is asked again.
 
     Returns the number of trials served (0 if `stop` is set before any broker answered). Raises WorkerRefused
     when the broker refuses this worker.

@@ -15,7 +15,7 @@ Message types (the design's "one trial's way"):
     result      result             worker, trial_id, attempt, cost, costs, fell, components, duration
     failure     failure            worker, trial_id, attempt, reason, interrupted
     release     hand back unstarted worker, trial_id, attempt, reason -> reply {"recorded", "state"}
-    hello       worker hello       worker, fidelity, host, pid, tasks
+    hello       worker hello       worker, fidelity, host, pid, tasks, message (why it does not pull yet)
 plus the operator's and optimizer's requests (create_study, get, wait, trials, finished, status,
 retry, abandon). Replies are `{"v", "ok": True, ...}` or `{"v", "ok": False, "code", "error"}`.
 `tasks` (optional) lists the task descriptors the worker can run (`tasks.py`: "gait", "function:forrester"):
@@ -242,7 +242,7 @@ REQUESTS: dict[str, dict[str, tuple[Check, Any]]] = {
     },
     "hello": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED),
               "host": (optional(text(256)), None), "pid": (optional(integer(0, 2**31)), None),
-              "tasks": (optional(task_list), None)},
+              "tasks": (optional(task_list), None), "message": (optional(text(256)), None)},
     "next": {**_WORKER, "fidelity": (one_of(FIDELITIES), REQUIRED), "wait": (number(0.0, 30.0), 0.0),
              "tasks": (optional(task_list), None)},
     "heartbeat": {

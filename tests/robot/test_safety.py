@@ -189,11 +189,16 @@ def test_the_operator_confirms_the_trial_in_hand_seeing_its_gains_and_a_reset_af
 
 def test_worker_waits_for_a_missing_port_and_leaves_on_stop(tmp_path):
     said = []
-    worker = RobotWorker(str(tmp_path / "absent"), confirm=False, say=said.append)
-    threading.Timer(0.3, worker.stop.set).start()
+    port = tmp_path / "absent"
+    worker = RobotWorker(str(port), confirm=False, say=said.append)
+    # not ready, and why (serve() tells the broker and asks again); said to the operator once per wait
+    assert worker.on_ready() == worker.on_ready() == f"waiting for the robot on {port}"
+    assert said == [f"waiting for the robot on {port} ..."]
+    port.write_text("")
+    assert worker.on_ready() is None
+    worker.stop.set()
     with pytest.raises(KeyboardInterrupt):
         worker.on_ready()
-    assert "waiting for the robot" in said[0]
 
 
 def test_a_broker_cancel_stops_the_walk_safely_and_reports_interrupted(fake_robot_factory):

@@ -46,25 +46,25 @@ class RobotWorker:
         self.in_trial = False
         self.in_prompt = False  # blocked in input(): only an exception gets out of it
         self.needs_reset: str | None = None  # why the operator must reset the robot before the next trial
+        self._waiting_for_port = False  # said once per wait
         self.no_operator = False  # stdin closed at a prompt: the worker cannot work (its command exits 1)
         self.trials = 0  # walks begun: walked to the end, failed or interrupted
         self.counts = dict.fromkeys(("walked", "fell", "failed", "interrupted", "refused"), 0)
 
     # --- serve() callbacks ----------------------------------------------------------------------------
 
-    def on_ready(self) -> None:
-        """Before each pull: wait for the port (the operator is asked once a trial is in hand: evaluate)."""
+    def on_ready(self) -> str | None:
+        """Before each pull: None when the port is there (the operator is asked once a trial is in hand:
+        evaluate), else why the worker does not pull, which serve() tells the broker before asking again."""
         if self.stop.is_set():
             raise KeyboardInterrupt  # leave serve() between trials
-        self.in_prompt = True  # the wait below is interruptible like a prompt
-        announced = False
-        while not os.path.exists(self.port):
-            if not announced:
-                self.say(f"waiting for the robot on {self.port} ...")
-                announced = True
-            if self.stop.wait(0.2):
-                raise KeyboardInterrupt
-        self.in_prompt = False
+        if os.path.exists(self.port):
+            self._waiting_for_port = False
+            return None
+        if not self._waiting_for_port:
+            self.say(f"waiting for the robot on {self.port} ...")
+            self._waiting_for_port = True
+        return f"waiting for the robot on {self.port}"
 
     def _confirm(self, ctx, scenario, params: dict[str, float]) -> None:
         """Show the trial about to be walked; unless confirm=False, wait for the operator's Enter (after a
