@@ -29,7 +29,8 @@ def test_status_shows_a_robot_worker_waiting_for_its_port_and_then_pulling(tmp_p
             robot = _robot(c)
             assert robot["note"] == f"waiting for the robot on {tty}", robot
             assert robot["last_seen_s"] < 1.0, robot  # seen through its hellos
-            line = next(text for text in format_status(c.status()).splitlines() if text.split()[:2] == ["robot", "real"])
+            lines = format_status(c.status()).splitlines()
+            line = next(text for text in lines if text.split()[:2] == ["robot", "real"])
             assert " yes " in line and "silent" not in line and f"waiting for the robot on {tty}" in line, line
             tty.write_text("")  # the port is there: it pulls, and the note goes
             deadline = time.monotonic() + 10.0
