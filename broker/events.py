@@ -122,8 +122,8 @@ class Worker:
     host: str | None = None
     pid: int | None = None
     tasks: list[str] | None = None  # the task descriptors of its last hello or pull (None: any)
-    note: str | None = None  # why it does not pull, from its last hello ("waiting for the robot on ..."); a pull
-    # clears it
+    # why it does not pull, from its last hello ("waiting for the robot on ..."); a pull clears it
+    note: str | None = None
 
 
 @dataclass
