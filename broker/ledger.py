@@ -118,6 +118,38 @@ def read_ledger(path: str) -> tuple[dict[str, dict], list[Trial]]:
         db.close()
 
 
+def copy_ledger(path: str, dest: str) -> int:
+    """Copy the ledger at `path` to `dest` as one self-contained file, while its broker runs or not (SQLite's
+    online backup of the last commit, WAL included; a plain `cp` of ledger.sqlite misses the commits still in
+    its -wal file). Written beside `dest` and renamed, so a reader never sees half a copy. Returns the trials
+    copied. Refuses the ledger itself and a `dest` with -wal/-shm files (a ledger in use, or not closed: the old
+    WAL would be replayed into the copy)."""
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"no ledger at {path}")
+    if os.path.exists(dest) and os.path.samefile(path, dest):
+        raise ValueError(f"{dest} is the ledger itself")
+    busy = [dest + end for end in ("-wal", "-shm") if os.path.exists(dest + end)]
+    if busy:
+        raise ValueError(f"{dest} has {' and '.join(busy)}: a ledger in use or not closed cleanly; copy elsewhere")
+    tmp = f"{dest}.tmp{os.getpid()}"
+    source = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+    try:
+        copy = sqlite3.connect(tmp)
+        try:
+            source.backup(copy)
+            copy.execute("PRAGMA journal_mode=DELETE")  # one file: no -wal beside the copy
+            trials = copy.execute("SELECT count(*) FROM trials").fetchone()[0] if "trials" in {
+                row[0] for row in copy.execute("SELECT name FROM sqlite_master WHERE type = 'table'")} else 0
+        finally:
+            copy.close()
+        os.replace(tmp, dest)
+    finally:
+        source.close()
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return int(trials)
+
+
 class Ledger:
     def __init__(self, path: str, sync: str = "normal") -> None:
         self.path = path

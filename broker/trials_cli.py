@@ -1,4 +1,4 @@
-"""`simreal trials list|show|retry|abandon|export|submit`: the operator's view of the ledger."""
+"""`simreal trials list|show|retry|abandon|export|backup|submit`: the operator's view of the ledger."""
 from __future__ import annotations
 
 import argparse
@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--state", choices=STATES)
     p.add_argument("--format", choices=("csv", "json"), default="csv")
     p.add_argument("--output", "-o", help="file to write (default stdout)")
+    p = sub.add_parser("backup", help="copy the ledger (--ledger PATH) to DEST while its broker runs, e.g. for a "
+                       "report: a plain copy of the file misses the commits still in its -wal file")
+    p.add_argument("dest", metavar="DEST")
     p = sub.add_parser("submit", help="submit one trial by hand")
     p.add_argument("--study", required=True)
     p.add_argument("--fidelity", choices=FIDELITIES, required=True)
@@ -48,8 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true")
     for name, p in sub.choices.items():
         add_connection(p)
-        if name in ("list", "show", "export"):
-            p.add_argument("--ledger", metavar="PATH",
+        if name in ("list", "show", "export", "backup"):
+            p.add_argument("--ledger", metavar="PATH", required=name == "backup",
                            help="read this ledger file directly (read-only) instead of asking the broker")
 
 
@@ -179,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
         except ProtocolError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
+    if args.action == "backup":
+        return _backup(args.ledger, args.dest)
     try:
         if getattr(args, "ledger", None):
             return _run(LedgerReader(args.ledger), args)
@@ -187,6 +192,20 @@ def run(args: argparse.Namespace) -> int:
     except (BrokerError, ProtocolError) as exc:  # ProtocolError here: a reply that is not the broker's
         print(f"error: {exc}", file=sys.stderr)
         return 1
+
+
+def _backup(path: str, dest: str) -> int:
+    import sqlite3
+
+    from simreal.broker.ledger import copy_ledger
+
+    try:
+        trials = copy_ledger(path, dest)
+    except (OSError, ValueError, sqlite3.DatabaseError) as exc:
+        print(f"error: cannot copy ledger {path}: {exc}", file=sys.stderr)
+        return 1
+    print(f"ledger {path} copied to {dest} ({trials} trials)")
+    return 0
 
 
 def _trials(c: Client | LedgerReader, args: argparse.Namespace) -> list[TrialRecord]:

@@ -255,8 +255,8 @@ def load_run(run_dir: Path | str) -> RunData:
         run.result_note = (f"the ledger holds {n_done} results, fewer than the {told} that result.json "
                            f"({result.get('stopped_by')}) was written after: the ledger is older than result.json "
                            f"(ledger.sqlite copied while the broker ran, without its -wal file, misses the last "
-                           f"commits; copy it with the broker stopped); result.json's stop and recommendation are "
-                           f"not used")
+                           f"commits; `simreal trials backup --ledger PATH DEST` copies it whole, also while the broker "
+                           f"runs); result.json's stop and recommendation are not used")
     elif isinstance(told, int) and told != n_done:
         # A run stopped (result.json written), resumed and not finished since (killed), or a trial that
         # finished after the daemon wrote it: its stopping point and recommendation are not the ledger's.
