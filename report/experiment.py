@@ -10,9 +10,9 @@ model's P(fall) ≤ p), evaluate, tell — the paper's loop; the broker's asynch
 in keeping several sims in flight.
 
 Ground truth: dense grids (G points per dimension, R walks per point) of J_sim and J_real, cached in
-OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin — or, with `refine_evals`, the better
-(by its final walks) of that and a direct search on the robot from the best set walked
-(report/ground_truth.py); the sim-optimal gains are the sim grid's argmin. J_real between grid points is
+OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin — or, with `refine_evals`, the best
+of every set the experiment walked and of direct searches on the robot from the best of them, chosen by
+walks on seeds of its own (report/ground_truth.py); the sim-optimal gains are the sim grid's argmin. J_real between grid points is
 the linear interpolation of the real grid (used to follow a method's recommendation over its trials:
 "real trials to reach the same cost"). Every final parameter
 set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
@@ -37,6 +37,7 @@ from simreal.report.walk_pool import spawn_pool
 
 EVAL_SEED0 = 700_000
 GRID_SEED0 = 500_000
+SELECT_SEED0 = 1_100_000  # the ground truth's choice (report/ground_truth.py): no other step walks these
 
 
 @dataclass(frozen=True)
@@ -58,6 +59,8 @@ class ExperimentConfig:
     overrides: tuple[str, ...] = ()  # study keys set for this experiment, "KEY=VALUE" as `simreal run --set`
     refine_evals: int = 0  # Nelder–Mead evaluations refining the real optimum on the robot (0: the grid's)
     refine_walks: int = 8  # walks per refinement evaluation (common seeds)
+    refine_starts: int = 1  # refinements, from this many of the best sets (by their selection walks)
+    select_walks: int = 30  # walks per set on the selection seeds that choose the ground truth
     reuse: str | None = None  # an experiment folder whose MF-ES runs are replayed as far as they agree
 
     def real_budget(self, dim: int) -> int:
@@ -396,22 +399,28 @@ def _summary(rows: list[dict]) -> dict[str, float]:
 
 
 def _final_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation: dict, log) -> None:
-    """Walk every set `eval_walks` times on the seeds EVAL_SEED0 + k (in place in `evaluation`).
+    """Walk every set `eval_walks` times on the seeds EVAL_SEED0 + k (in place in `evaluation`)."""
+    walk_sets(cfg, sets, evaluation, log, EVAL_SEED0, cfg.eval_walks, "final walks")
+
+
+def walk_sets(cfg: ExperimentConfig, sets: dict[str, dict], store: dict, log, seed0: int, n: int,
+              what: str) -> None:
+    """Walk every set n times on the seeds seed0 + k (in place in `store`, {key: params, walks, summary}).
 
     A set whose gains did not change keeps the walks it has (the first n of them when fewer are asked
     for) and walks only the seeds it lacks."""
     kept: dict[str, list[dict]] = {}
     for k in sets:
-        if k in evaluation and evaluation[k]["params"] == sets[k]:
-            kept[k] = evaluation[k]["walks"][:cfg.eval_walks]
-    todo = [(k, len(kept.get(k, []))) for k in sets if len(kept.get(k, [])) < cfg.eval_walks]
-    log(f"final walks: {len(todo)} sets to {cfg.eval_walks} walks ({sum(cfg.eval_walks - h for _, h in todo)} walks)")
-    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], EVAL_SEED0 + have, cfg.eval_walks - have)
-                                  for k, have in todo], cfg.jobs)
+        if k in store and store[k]["params"] == sets[k]:
+            kept[k] = store[k]["walks"][:n]
+    todo = [(k, len(kept.get(k, []))) for k in sets if len(kept.get(k, [])) < n]
+    log(f"{what}: {len(todo)} sets to {n} walks ({sum(n - h for _, h in todo)} walks)")
+    done = _pool_map(_walks_job, [("real", cfg.scenario, sets[k], seed0 + have, n - have) for k, have in todo],
+                     cfg.jobs)
     for (k, _), rows in zip(todo, done):
         kept[k] = kept.get(k, []) + rows
     for k, rows in kept.items():
-        evaluation[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
+        store[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
 
 
 def run_key(cfg: ExperimentConfig, method: str) -> dict:
@@ -479,19 +488,17 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
     path = out / "evaluation.json"
     evaluation = json.loads(path.read_text()) if path.is_file() else {}
     _final_walks(cfg, sets, evaluation, log)
-    refined = None
+    refined, choice = None, None
     if cfg.refine_evals > 0:
-        from simreal.report.ground_truth import refine_optimum
+        from simreal.report.ground_truth import search_ground_truth
 
-        start_key = min(sets, key=lambda k: evaluation[k]["summary"]["mean"])
-        log(f"refining the real optimum from {start_key} ({cfg.refine_evals} evaluations × {cfg.refine_walks} walks)")
-        refined = refine_optimum(cfg.scenario, sets[start_key], cfg.refine_walks, cfg.refine_evals, cfg.jobs,
-                                 out / "refine.json", log) | {"start_set": start_key}
+        refined, choice = search_ground_truth(cfg, sets, out, log)
         sets["refined_optimum"] = refined["params"]
         _final_walks(cfg, sets, evaluation, log)
     _write_json(path, evaluation)
     result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],
               "real_grid_argmin": real_grid["argmin"], "refined_optimum": refined,
+              "ground_truth_choice": choice,
               "evaluation": {k: v["summary"] | {"params": v["params"]} for k, v in evaluation.items() if k in sets},
               "runs": {f"{m}/{s}": {k: r.get(k) for k in ("real_trials", "sim_trials", "real_falls", "sim_falls",
                                                           "stopped_by", "final", "refused_by_check",

@@ -33,9 +33,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=2, help="processes (2)")
     parser.add_argument("--methods", default="mfes,es_real,random", help="comma-separated subset")
     parser.add_argument("--refine", type=int, default=0, metavar="N",
-                        help="refine the real optimum by N Nelder–Mead evaluations on the fake robot, from the "
-                             "best set walked (0: the grid's arg-min is the ground truth)")
+                        help="search for the real optimum: refine by N Nelder–Mead evaluations on the fake "
+                             "robot from the best sets walked, and choose the best of every set by walks on "
+                             "seeds of their own (0: the grid's arg-min is the ground truth)")
     parser.add_argument("--refine-walks", type=int, default=8, help="walks per refinement evaluation (8)")
+    parser.add_argument("--refine-starts", type=int, default=3, metavar="K",
+                        help="refinements from the K best sets by their selection walks (3)")
+    parser.add_argument("--select-walks", type=int, default=30, metavar="M",
+                        help="walks per set that choose the ground truth, on seeds no other step uses (30)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                         help="override a key of the scenario's study for MF-ES, e.g. --set safety.confidence=3 "
                              "(repeatable; MF-ES's cached runs made without it are refused: delete them, "
@@ -56,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"error: unknown method {unknown[0]!r}: use mfes, es_real, random", file=sys.stderr)
         return 2
     for name in ("seeds", "grid_repeats", "sim_repeats", "max_iterations", "es_real_trials", "random_trials", "walks",
-                 "jobs", "refine_walks"):
+                 "jobs", "refine_walks", "refine_starts", "select_walks"):
         if getattr(args, name) < 1:
             print(f"error: --{name.replace('_', '-')} must be ≥ 1", file=sys.stderr)
             return 2
@@ -86,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
                            random_trials=args.random_trials, eval_walks=args.walks,
                            jobs=args.jobs, methods=methods, overrides=tuple(args.set),
                            refine_evals=max(0, args.refine), refine_walks=args.refine_walks,
+                           refine_starts=args.refine_starts, select_walks=args.select_walks,
                            reuse=str(args.reuse) if args.reuse is not None else None)
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
     result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))

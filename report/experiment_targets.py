@@ -1,8 +1,9 @@
 """The issue's targets measured on an experiment's results (each a row: what, the figure, met or not).
 
 With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot, and "the optimum"
-the ground truth: the real grid's arg-min, or the refined optimum (report/ground_truth.py) when the
-experiment refined it and its final walks are better:
+the ground truth: the set the experiment's ground-truth search chose by walks of its own
+(report/ground_truth.py: every set walked and the refined optimum), or without that search the real
+grid's arg-min (an older experiment.json: the better of it and the refined optimum by their final walks):
 - MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
@@ -29,8 +30,12 @@ def _better(ev: dict, a: str, b: str) -> bool:
     return ev[b]["mean"] - ev[a]["mean"] > ev[a]["ci95"] + ev[b]["ci95"]
 
 
-def ground_truth_key(ev: dict) -> str:
-    """"refined_optimum" when the experiment refined the optimum and it walked better, else "real_optimum"."""
+def ground_truth_key(result: dict[str, Any]) -> str:
+    """The key in result["evaluation"] of the ground truth (see the module's docstring)."""
+    choice = result.get("ground_truth_choice")
+    if choice:
+        return choice["set"]
+    ev = result["evaluation"]
     refined = ev.get("refined_optimum")
     return "refined_optimum" if refined and refined["mean"] < ev["real_optimum"]["mean"] else "real_optimum"
 
@@ -45,7 +50,7 @@ def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
 
 def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int) -> dict[str, Any]:
     ev = result["evaluation"]
-    truth = ground_truth_key(ev)
+    truth = ground_truth_key(result)
     opt, expert, zero, simopt = ev[truth], ev["expert"], ev["zero"], ev["sim_optimal"]
     budget = 25 if dim <= 2 else 35
     per_seed = []

@@ -1,18 +1,26 @@
-"""The real optimum refined by a direct search on the fake robot, for when the dense grid is too coarse.
+"""The real optimum: the best gains an experiment knows, refined by a direct search on the fake robot.
 
 A G^d grid is a poor ground truth in 4D (4⁴ points: its real arg-min walked 35.1 ± 24.5, worse than the
 expert's gains) and only approximate in 2D (7 × 7: real-only ES found gains that walked 23.6 against the
-grid optimum's 24.2). So, optionally, the best set the experiment has walked (the grid's arg-min or any
-method's final gains, by the mean of its final walks) is refined by bounded Nelder–Mead on the fake
-robot itself:
+grid optimum's 24.2). So, optionally, the best sets the experiment has walked are refined by bounded
+Nelder–Mead on the fake robot itself:
 
     x* = argmin_x  J̄_R(x) = (1/R) Σ_k J_real(x; seed_k),
 
 with the same R walk seeds at every x (common random numbers: the difference between two points is not
 drowned in walk-to-walk noise, and the objective is a deterministic function that Nelder–Mead can
-follow). x* is then walked on the experiment's final-walk seeds, which the search never saw, so its
-reported cost is not biased by the search's selection. Every evaluation is cached (OUT/refine.json), and
-Nelder–Mead is deterministic, so an interrupted refinement resumes where it stopped.
+follow). Every evaluation is cached (OUT/refine_START.json), and Nelder–Mead is deterministic, so an
+interrupted refinement resumes where it stopped.
+
+Which gains are the optimum is decided by walks of their own (`search_ground_truth`): every set (the
+grid's arg-min, each method's final gains) and each refinement's result walk M times on the selection
+seeds SELECT_SEED0 + k, which neither the search nor the final walks use; the refinements start from the
+K best sets by those walks, and the best set by them is the ground truth. Its cost is then the mean of
+its final walks (EVAL_SEED0 + k), the yardstick of every other set, and is not biased low by the choice:
+taking the best of some thirty final-walk means would be (one of them, real-only ES seed 5's in 4D, walked
+18.4 where the same gains walked 19.0 on other seeds), and a single Nelder–Mead run on J̄_8 may stop on a
+local bump of its noisy objective (4D, 22 Dec 2026: gains half-way from MF-ES seed 2's to its result
+walked 18.2 ± 0.6 in 40 walks, its result 18.7 ± 0.5 on the same seeds).
 """
 from __future__ import annotations
 
@@ -82,3 +90,38 @@ def refine_optimum(scenario_name: str, start: dict[str, float], walks_per_point:
 
 def _fmt(params: dict[str, float]) -> str:
     return "(" + ", ".join(f"{v:.3f}" for v in params.values()) + ")"
+
+
+def search_ground_truth(cfg, sets: dict[str, dict], out: Path, log=print) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The refinements from the `cfg.refine_starts` best sets, and the choice of the ground truth.
+
+    Returns (the best refinement, by its selection walks: {"params", "cost", "start", "evaluations",
+    "start_set", "refinements"}, the choice: {"set", "walks", "seed0", "means"}), where "means" are the
+    selection walks' means of every set and of "refined_optimum"; OUT/selection.json keeps the walks."""
+    from simreal.report.experiment import SELECT_SEED0, _write_json, walk_sets
+
+    path = out / "selection.json"
+    selection = json.loads(path.read_text()) if path.is_file() else {}
+    walk_sets(cfg, sets, selection, log, SELECT_SEED0, cfg.select_walks, "selection walks")
+    _write_json(path, selection)
+    means = {k: selection[k]["summary"]["mean"] for k in sets}
+    starts: list[str] = []
+    for key in sorted(means, key=means.get):
+        if len(starts) < max(1, cfg.refine_starts) and all(sets[key] != sets[k] for k in starts):
+            starts.append(key)
+    refinements = []
+    for key in starts:
+        log(f"refining the real optimum from {key} ({cfg.refine_evals} evaluations × {cfg.refine_walks} walks)")
+        cache = out / f"refine_{key.replace('/', '_')}.json"
+        refinements.append(refine_optimum(cfg.scenario, sets[key], cfg.refine_walks, cfg.refine_evals, cfg.jobs,
+                                          cache, log) | {"start_set": key})
+    found = {f"refined_from/{r['start_set']}": r["params"] for r in refinements}
+    walk_sets(cfg, found, selection, log, SELECT_SEED0, cfg.select_walks, "selection walks of the refinements")
+    _write_json(path, selection)
+    for r in refinements:
+        r["selection_mean"] = selection[f"refined_from/{r['start_set']}"]["summary"]["mean"]
+    best = min(refinements, key=lambda r: r["selection_mean"])
+    means["refined_optimum"] = best["selection_mean"]
+    choice = {"set": min(means, key=means.get), "walks": cfg.select_walks, "seed0": SELECT_SEED0, "means": means}
+    log(f"ground truth: {choice['set']} ({means[choice['set']]:.2f} on the selection walks)")
+    return best | {"refinements": refinements}, choice

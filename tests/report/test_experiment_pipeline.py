@@ -1,6 +1,6 @@
 """The experiment end to end at toy size: real PyBullet walks on both fidelities, the study overrides
 reaching MF-ES, final walks extended instead of redone when more are asked for, and the real optimum
-refined on the fake robot."""
+refined on the fake robot and chosen by walks of its own."""
 from __future__ import annotations
 
 import json
@@ -48,29 +48,45 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     unfloored = json.loads((tmp_path / "stop_replay_1e+09_floor0.json").read_text())
     assert unfloored[0]["stop"] == stop_point(rows, trace, 1e9, 1, 0) == 1
 
-    more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides, refine_evals=3, refine_walks=2)
+    more = ExperimentConfig(**TOY, eval_walks=3, overrides=cfg.overrides, refine_evals=3, refine_walks=2,
+                            refine_starts=2, select_walks=2)
     second = run_experiment(more, tmp_path, log=lambda _: None)
     ev2 = json.loads((tmp_path / "evaluation.json").read_text())
     assert set(ev2) == set(ev1) | {"refined_optimum"}
-    # the refinement: Nelder–Mead's first simplex (3 points in 2D) from the best set walked, on its own seeds
+    # the ground truth's choice: every set walked on the selection seeds, which no other step uses
+    selection = json.loads((tmp_path / "selection.json").read_text())
+    assert set(ev1) <= set(selection) and all(len(selection[k]["walks"]) == 2 for k in ev1)
+    means = {k: selection[k]["summary"]["mean"] for k in ev1}
+    # the refinements: Nelder–Mead's first simplex (3 points in 2D) from each of the two best sets by
+    # those walks (distinct gains), on the refinement's own seeds
     refined = second["refined_optimum"]
-    start = min(ev1, key=lambda k: ev2[k]["summary"]["mean"])
-    assert refined["start_set"] == start and refined["start"] == ev1[start]["params"]
-    log = json.loads((tmp_path / "refine.json").read_text())["evaluations"]
-    assert len(log) == 3 and log[0]["params"] == refined["start"]
-    assert refined["cost"] == min(e["cost"] for e in log)  # the best point it walked, not the last
+    starts = [r["start_set"] for r in refined["refinements"]]
+    ranked = sorted(means, key=means.get)
+    assert starts[0] == ranked[0] and starts[1] == next(k for k in ranked if ev1[k]["params"] != ev1[ranked[0]]["params"])
+    for r in refined["refinements"]:
+        log = json.loads((tmp_path / f"refine_{r['start_set'].replace('/', '_')}.json").read_text())["evaluations"]
+        assert len(log) == 3 and log[0]["params"] == r["start"] == ev1[r["start_set"]]["params"]
+        assert r["cost"] == min(e["cost"] for e in log)  # the best point it walked, not the last
+        assert r["selection_mean"] == selection[f"refined_from/{r['start_set']}"]["summary"]["mean"]
+    assert refined["selection_mean"] == min(r["selection_mean"] for r in refined["refinements"])
     assert ev2["refined_optimum"]["params"] == refined["params"] and len(ev2["refined_optimum"]["walks"]) == 3
-    truth = second["targets"]["ground_truth"]
-    assert truth == ("refined_optimum" if ev2["refined_optimum"]["summary"]["mean"]
-                     < ev2["real_optimum"]["summary"]["mean"] else "real_optimum")
+    choice = second["ground_truth_choice"]
+    assert choice["means"] == means | {"refined_optimum": refined["selection_mean"]}
+    assert choice["set"] == min(choice["means"], key=choice["means"].get)
+    # chosen by the selection walks, priced by its final walks (the yardstick of every set)
+    assert second["targets"]["ground_truth"] == choice["set"]
+    assert second["targets"]["ground_truth_cost"] == ev2[choice["set"]]["summary"]["mean"]
+    from simreal.report.experiment import SELECT_SEED0, walks
+
+    expert = ev1["expert"]["params"]
+    assert walks("real", "ankle2d", expert, SELECT_SEED0 + 1, 1)[0]["cost"] == pytest.approx(
+        selection["expert"]["walks"][1]["cost"])
     ev2.pop("refined_optimum")
     for key, v in ev2.items():
         assert v["walks"][:2] == ev1[key]["walks"]  # kept, not walked again
         assert len(v["walks"]) == 3 and v["walks"][2]["cost"] > 0
         assert v["summary"]["n"] == 3
     # the third walk is the one the seed EVAL_SEED0 + 2 gives: walking it alone reproduces it
-    from simreal.report.experiment import walks
-
     expert = ev2["expert"]
     assert walks("real", "ankle2d", expert["params"], EVAL_SEED0 + 2, 1)[0]["cost"] == pytest.approx(
         expert["walks"][2]["cost"])
