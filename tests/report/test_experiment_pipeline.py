@@ -62,7 +62,8 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     refined = second["refined_optimum"]
     starts = [r["start_set"] for r in refined["refinements"]]
     ranked = sorted(means, key=means.get)
-    assert starts[0] == ranked[0] and starts[1] == next(k for k in ranked if ev1[k]["params"] != ev1[ranked[0]]["params"])
+    second_best = next(k for k in ranked if ev1[k]["params"] != ev1[ranked[0]]["params"])
+    assert starts == [ranked[0], second_best]
     for r in refined["refinements"]:
         log = json.loads((tmp_path / f"refine_{r['start_set'].replace('/', '_')}.json").read_text())["evaluations"]
         assert len(log) == 3 and log[0]["params"] == r["start"] == ev1[r["start_set"]]["params"]
