@@ -14,7 +14,8 @@ OUT/grid_{sim,real}.json. The real optimum is the real grid's argmin — or, wit
 of every set the experiment walked and of direct searches on the robot from the best of them, chosen by
 walks on seeds of its own (report/ground_truth.py); the sim-optimal gains are the sim grid's argmin.
 J_real between grid points is the linear interpolation of the real grid (used to follow a method's
-recommendation over its trials: "real trials to reach the same cost"). Every final parameter set is then walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
+recommendation over its trials: "real trials to reach the same cost"). Every final parameter set is then
+walked `eval_walks` times on the same seeds; targets use those walks' means and 95% CIs.
 
 The model (lengthscale, α, prior means, signal and noise stds), the entropy threshold, the fall-probability
 limit and the costs w_i are the shipped study's (`studies/SCENARIO.toml`), so the experiment tests what
