@@ -492,8 +492,9 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
     if cfg.refine_evals > 0:
         from simreal.report.ground_truth import search_ground_truth
 
-        refined, choice = search_ground_truth(cfg, sets, out, log)
+        refined, choice = search_ground_truth(cfg, sets, evaluation, out, log)
         sets["refined_optimum"] = refined["params"]
+        evaluation["refined_optimum"] = refined.pop("final_walks")  # walked in the search
         _final_walks(cfg, sets, evaluation, log)
     _write_json(path, evaluation)
     result = {"config": asdict(cfg), "prior": prior, "sim_grid_argmin": sim_grid["argmin"],

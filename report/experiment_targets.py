@@ -1,9 +1,10 @@
 """The issue's targets measured on an experiment's results (each a row: what, the figure, met or not).
 
 With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot, and "the optimum"
-the ground truth: the set the experiment's ground-truth search chose by walks of its own
-(report/ground_truth.py: every set walked and the refined optimum), or without that search the real
-grid's arg-min (an older experiment.json: the better of it and the refined optimum by their final walks):
+the ground truth: the set the experiment's ground-truth search chose (report/ground_truth.py: the best of
+every set walked and of the refined optimum, each by its final walks and as many more on seeds of their
+own; J̄_opt is the mean of all those walks), or without that search the real grid's arg-min (an older
+experiment.json: the better of it and the refined optimum by their final walks):
 - MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
@@ -40,6 +41,12 @@ def ground_truth_key(result: dict[str, Any]) -> str:
     return "refined_optimum" if refined and refined["mean"] < ev["real_optimum"]["mean"] else "real_optimum"
 
 
+def ground_truth_summary(result: dict[str, Any]) -> dict[str, float]:
+    """J̄_opt and its CI: from all the optimum's walks when the search chose it, else from its final walks."""
+    choice = result.get("ground_truth_choice")
+    return choice["summary"] if choice else result["evaluation"][ground_truth_key(result)]
+
+
 def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
     """The number of real trials after which a run's recommendation is valued ≤ level (None: never)."""
     for row in trace:
@@ -51,7 +58,8 @@ def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
 def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int) -> dict[str, Any]:
     ev = result["evaluation"]
     truth = ground_truth_key(result)
-    opt, expert, zero, simopt = ev[truth], ev["expert"], ev["zero"], ev["sim_optimal"]
+    opt = ground_truth_summary(result)
+    expert, zero, simopt = ev["expert"], ev["zero"], ev["sim_optimal"]
     budget = 25 if dim <= 2 else 35
     per_seed = []
     for (method, seed), run in sorted(runs.items()):
@@ -88,7 +96,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
         per_seed.append(row)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
-        "ground_truth": truth, "ground_truth_cost": opt["mean"], "ground_truth_params": opt.get("params"),
+        "ground_truth": truth, "ground_truth_cost": opt["mean"], "ground_truth_params": ev[truth].get("params"),
+        "ground_truth_walks": opt["n"], "ground_truth_ci95": opt["ci95"],
         "real_trial_budget": budget,
         "range_zero_to_optimum_pct": 100.0 * (1.0 - opt["mean"] / zero["mean"]),
         "most_possible_over_expert_pct": 100.0 * (1.0 - opt["mean"] / expert["mean"]),

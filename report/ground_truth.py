@@ -92,21 +92,32 @@ def _fmt(params: dict[str, float]) -> str:
     return "(" + ", ".join(f"{v:.3f}" for v in params.values()) + ")"
 
 
-def search_ground_truth(cfg, sets: dict[str, dict], out: Path, log=print) -> tuple[dict[str, Any], dict[str, Any]]:
+def search_ground_truth(cfg, sets: dict[str, dict], evaluation: dict, out: Path,
+                        log=print) -> tuple[dict[str, Any], dict[str, Any]]:
     """The refinements from the `cfg.refine_starts` best sets, and the choice of the ground truth.
 
-    Returns (the best refinement, by its selection walks: {"params", "cost", "start", "evaluations",
-    "start_set", "refinements"}, the choice: {"set", "walks", "seed0", "means"}), where "means" are the
-    selection walks' means of every set and of "refined_optimum"; OUT/selection.json keeps the walks."""
-    from simreal.report.experiment import SELECT_SEED0, _write_json, walk_sets
+    A set is judged by all its walks: its final walks (`evaluation`, EVAL_SEED0 + k) and `select_walks`
+    more on SELECT_SEED0 + k; each refinement's result walks both too. Returns (the best refinement:
+    {"params", "cost", "start", "evaluations", "start_set", "final_walks", "refinements"}, the choice:
+    {"set", "params", "summary" (of all its walks), "means" (every candidate's)}). OUT/selection.json
+    keeps the selection walks and the refinements' final walks."""
+    from simreal.report.experiment import EVAL_SEED0, SELECT_SEED0, _summary, _write_json, walk_sets
 
     path = out / "selection.json"
-    selection = json.loads(path.read_text()) if path.is_file() else {}
+    stored = json.loads(path.read_text()) if path.is_file() else {}
+    selection, found_final = stored.get("selection_walks", {}), stored.get("refinements_final_walks", {})
+
+    def save() -> None:
+        _write_json(path, {"selection_walks": selection, "refinements_final_walks": found_final})
+
+    def pooled(key: str, final: dict) -> dict[str, float]:
+        return _summary(final[key]["walks"] + selection[key]["walks"])
+
     walk_sets(cfg, sets, selection, log, SELECT_SEED0, cfg.select_walks, "selection walks")
-    _write_json(path, selection)
-    means = {k: selection[k]["summary"]["mean"] for k in sets}
+    save()
+    summaries = {k: pooled(k, evaluation) for k in sets}
     starts: list[str] = []
-    for key in sorted(means, key=means.get):
+    for key in sorted(summaries, key=lambda k: summaries[k]["mean"]):
         if len(starts) < max(1, cfg.refine_starts) and all(sets[key] != sets[k] for k in starts):
             starts.append(key)
     refinements = []
@@ -117,11 +128,18 @@ def search_ground_truth(cfg, sets: dict[str, dict], out: Path, log=print) -> tup
                                           cache, log) | {"start_set": key})
     found = {f"refined_from/{r['start_set']}": r["params"] for r in refinements}
     walk_sets(cfg, found, selection, log, SELECT_SEED0, cfg.select_walks, "selection walks of the refinements")
-    _write_json(path, selection)
+    walk_sets(cfg, found, found_final, log, EVAL_SEED0, cfg.eval_walks, "final walks of the refinements")
+    save()
     for r in refinements:
-        r["selection_mean"] = selection[f"refined_from/{r['start_set']}"]["summary"]["mean"]
-    best = min(refinements, key=lambda r: r["selection_mean"])
-    means["refined_optimum"] = best["selection_mean"]
-    choice = {"set": min(means, key=means.get), "walks": cfg.select_walks, "seed0": SELECT_SEED0, "means": means}
-    log(f"ground truth: {choice['set']} ({means[choice['set']]:.2f} on the selection walks)")
+        key = f"refined_from/{r['start_set']}"
+        r["walked"] = pooled(key, found_final)
+    best = dict(min(refinements, key=lambda r: r["walked"]["mean"]))
+    best["final_walks"] = found_final[f"refined_from/{best['start_set']}"]
+    summaries["refined_optimum"] = best["walked"]
+    truth = min(summaries, key=lambda k: summaries[k]["mean"])
+    choice = {"set": truth, "params": best["params"] if truth == "refined_optimum" else sets[truth],
+              "summary": summaries[truth], "means": {k: v["mean"] for k, v in summaries.items()},
+              "walks": {"final_seed0": EVAL_SEED0, "selection_seed0": SELECT_SEED0, "selection": cfg.select_walks}}
+    log(f"ground truth: {truth}, {summaries[truth]['mean']:.2f} ± {summaries[truth]['ci95']:.2f} in "
+        f"{summaries[truth]['n']} walks")
     return best | {"refinements": refinements}, choice

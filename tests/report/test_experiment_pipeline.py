@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from simreal.report.experiment import EVAL_SEED0, ExperimentConfig, run_experiment
@@ -53,10 +54,16 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     second = run_experiment(more, tmp_path, log=lambda _: None)
     ev2 = json.loads((tmp_path / "evaluation.json").read_text())
     assert set(ev2) == set(ev1) | {"refined_optimum"}
-    # the ground truth's choice: every set walked on the selection seeds, which no other step uses
-    selection = json.loads((tmp_path / "selection.json").read_text())
+    # the ground truth's choice: every set walked again on the selection seeds, which no other step uses,
+    # and judged by all its walks
+    stored = json.loads((tmp_path / "selection.json").read_text())
+    selection, found_final = stored["selection_walks"], stored["refinements_final_walks"]
     assert set(ev1) <= set(selection) and all(len(selection[k]["walks"]) == 2 for k in ev1)
-    means = {k: selection[k]["summary"]["mean"] for k in ev1}
+
+    def pooled(key: str, final: dict) -> float:
+        return float(np.mean([w["cost"] for w in final[key]["walks"] + selection[key]["walks"]]))
+
+    means = {k: pooled(k, ev2) for k in ev1}
     # the refinements: Nelder–Mead's first simplex (3 points in 2D) from each of the two best sets by
     # those walks (distinct gains), on the refinement's own seeds
     refined = second["refined_optimum"]
@@ -68,15 +75,17 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
         log = json.loads((tmp_path / f"refine_{r['start_set'].replace('/', '_')}.json").read_text())["evaluations"]
         assert len(log) == 3 and log[0]["params"] == r["start"] == ev1[r["start_set"]]["params"]
         assert r["cost"] == min(e["cost"] for e in log)  # the best point it walked, not the last
-        assert r["selection_mean"] == selection[f"refined_from/{r['start_set']}"]["summary"]["mean"]
-    assert refined["selection_mean"] == min(r["selection_mean"] for r in refined["refinements"])
+        key = f"refined_from/{r['start_set']}"
+        assert len(found_final[key]["walks"]) == 3 and len(selection[key]["walks"]) == 2
+        assert r["walked"]["mean"] == pytest.approx(pooled(key, found_final)) and r["walked"]["n"] == 5
+    assert refined["walked"]["mean"] == min(r["walked"]["mean"] for r in refined["refinements"])
     assert ev2["refined_optimum"]["params"] == refined["params"] and len(ev2["refined_optimum"]["walks"]) == 3
     choice = second["ground_truth_choice"]
-    assert choice["means"] == means | {"refined_optimum": refined["selection_mean"]}
+    assert choice["means"] == pytest.approx(means | {"refined_optimum": refined["walked"]["mean"]})
     assert choice["set"] == min(choice["means"], key=choice["means"].get)
-    # chosen by the selection walks, priced by its final walks (the yardstick of every set)
-    assert second["targets"]["ground_truth"] == choice["set"]
-    assert second["targets"]["ground_truth_cost"] == ev2[choice["set"]]["summary"]["mean"]
+    # its figure is the mean of all its walks, final and selection
+    assert second["targets"]["ground_truth"] == choice["set"] and second["targets"]["ground_truth_walks"] == 5
+    assert second["targets"]["ground_truth_cost"] == pytest.approx(choice["means"][choice["set"]])
     from simreal.report.experiment import SELECT_SEED0, walks
 
     expert = ev1["expert"]["params"]
