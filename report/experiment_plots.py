@@ -39,7 +39,8 @@ def _costs(result: dict, out: Path) -> Path:
             if r["falls"]:
                 ax.annotate(f"{r['falls']} fell", (x, r["mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
     truth = ground_truth_key(result)
-    ax.axhline(ground_truth_summary(result)["mean"] * 1.05, color="k", ls=":", lw=1, label=f"real optimum ({truth}) + 5%")
+    ax.axhline(ground_truth_summary(result)["mean"] * 1.05, color="k", ls=":", lw=1,
+               label=f"real optimum ({truth}) + 5%")
     ax.set_xticks(range(len(order)), [labels[k] for k in order], rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("J on the fake robot (mean ± 95% CI)")
     ax.set_title(f"{result['config']['scenario']}: final gains on the real robot "
