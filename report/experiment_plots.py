@@ -12,7 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from simreal.report.experiment_targets import ground_truth_key, ground_truth_summary  # noqa: E402
+from simreal.report.experiment_targets import ground_truth_key  # noqa: E402
 from simreal.report.figure_io import cost_levels, save_figure  # noqa: E402
 
 COLORS = {"mfes": "tab:red", "es_real": "tab:orange", "random": "tab:green", "expert": "tab:blue",
@@ -39,7 +39,7 @@ def _costs(result: dict, out: Path) -> Path:
             if r["falls"]:
                 ax.annotate(f"{r['falls']} fell", (x, r["mean"]), fontsize=7, xytext=(4, 4), textcoords="offset points")
     truth = ground_truth_key(result)
-    ax.axhline(ground_truth_summary(result)["mean"] * 1.05, color="k", ls=":", lw=1,
+    ax.axhline(ev[truth]["mean"] * 1.05, color="k", ls=":", lw=1,
                label=f"real optimum ({truth}) + 5%")
     ax.set_xticks(range(len(order)), [labels[k] for k in order], rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("J on the fake robot (mean ± 95% CI)")

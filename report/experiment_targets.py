@@ -3,8 +3,10 @@
 With J̄ the mean and c the 95% CI half-width of a set's final walks on the fake robot, and "the optimum"
 the ground truth: the set the experiment's ground-truth search chose (report/ground_truth.py: the best of
 every set walked and of the refined optimum, each by its final walks and as many more on seeds of their
-own; J̄_opt is the mean of all those walks), or without that search the real grid's arg-min (an older
-experiment.json: the better of it and the refined optimum by their final walks):
+own), or without that search the real grid's arg-min (an older experiment.json: the better of it and the
+refined optimum by their final walks). J̄_opt is the mean of its final walks, on the seeds of every other
+set's J̄: the walks of a seed are alike at nearby gains (the selection seeds' walks came out 0.2–0.4 below
+the final walks' at most sets near the 2D optimum), so a figure from other seeds would not compare.
 - MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
@@ -41,12 +43,6 @@ def ground_truth_key(result: dict[str, Any]) -> str:
     return "refined_optimum" if refined and refined["mean"] < ev["real_optimum"]["mean"] else "real_optimum"
 
 
-def ground_truth_summary(result: dict[str, Any]) -> dict[str, float]:
-    """J̄_opt and its CI: from all the optimum's walks when the search chose it, else from its final walks."""
-    choice = result.get("ground_truth_choice")
-    return choice["summary"] if choice else result["evaluation"][ground_truth_key(result)]
-
-
 def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
     """The number of real trials after which a run's recommendation is valued ≤ level (None: never)."""
     for row in trace:
@@ -58,7 +54,8 @@ def es_trials_to_reach(trace: list[dict], level: float) -> int | None:
 def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int) -> dict[str, Any]:
     ev = result["evaluation"]
     truth = ground_truth_key(result)
-    opt = ground_truth_summary(result)
+    opt = ev[truth]
+    choice = result.get("ground_truth_choice") or {}
     expert, zero, simopt = ev["expert"], ev["zero"], ev["sim_optimal"]
     budget = 25 if dim <= 2 else 35
     per_seed = []
@@ -97,7 +94,8 @@ def targets(result: dict[str, Any], runs: dict[tuple[str, int], dict], dim: int)
     random_falls = {f"random/{s}": r["real_falls"] for (m, s), r in runs.items() if m == "random"}
     out = {
         "ground_truth": truth, "ground_truth_cost": opt["mean"], "ground_truth_params": ev[truth].get("params"),
-        "ground_truth_walks": opt["n"], "ground_truth_ci95": opt["ci95"],
+        "ground_truth_ci95": opt["ci95"],
+        "ground_truth_all_walks": (choice.get("summary") or {}).get("mean"),
         "real_trial_budget": budget,
         "range_zero_to_optimum_pct": 100.0 * (1.0 - opt["mean"] / zero["mean"]),
         "most_possible_over_expert_pct": 100.0 * (1.0 - opt["mean"] / expert["mean"]),

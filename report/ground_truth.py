@@ -12,15 +12,16 @@ drowned in walk-to-walk noise, and the objective is a deterministic function tha
 follow). Every evaluation is cached (OUT/refine_START.json), and Nelder–Mead is deterministic, so an
 interrupted refinement resumes where it stopped.
 
-Which gains are the optimum is decided by walks of their own (`search_ground_truth`): every set (the
-grid's arg-min, each method's final gains) and each refinement's result walk M times on the selection
-seeds SELECT_SEED0 + k, which neither the search nor the final walks use; the refinements start from the
-K best sets by those walks, and the best set by them is the ground truth. Its cost is then the mean of
-its final walks (EVAL_SEED0 + k), the yardstick of every other set, and is not biased low by the choice:
-taking the best of some thirty final-walk means would be (one of them, real-only ES seed 5's in 4D, walked
-18.4 where the same gains walked 19.0 on other seeds), and a single Nelder–Mead run on J̄_8 may stop on a
-local bump of its noisy objective (4D, 22 Dec 2026: gains half-way from MF-ES seed 2's to its result
-walked 18.2 ± 0.6 in 40 walks, its result 18.7 ± 0.5 on the same seeds).
+Which gains are the optimum is decided with walks of their own (`search_ground_truth`): every set (the
+grid's arg-min, each method's final gains) walks M more times on the selection seeds SELECT_SEED0 + k,
+which neither the refinement nor the final walks use; the refinements start from the K best sets by all
+their walks, final and selection; each refinement's result walks both seed sets too; and the best of
+everything by all its walks is the ground truth. The final walks alone would choose a gain that falls
+now and then as readily as one that does not (4D, 22 Dec 2026: real-only ES seed 7's gains walked 18.8
+on 30 selection walks and 23.6, with 2 falls, on the final walks), and a single Nelder–Mead run on J̄_8
+may stop on a local bump of its noisy objective (gains half-way from MF-ES seed 2's to its result walked
+18.2 ± 0.6 in 40 walks, its result 18.7 ± 0.5 on the same seeds). The optimum's cost is then the mean of
+its final walks (EVAL_SEED0 + k), the seeds of every other set's cost (report/experiment_targets.py).
 """
 from __future__ import annotations
 

@@ -126,22 +126,21 @@ def test_a_refined_optimum_is_the_ground_truth_only_when_its_walks_are_better() 
     assert targets({"evaluation": worse}, runs, dim=2)["ground_truth"] == "real_optimum"
 
 
-def test_the_ground_truth_is_the_set_its_search_chose_with_the_figure_of_all_its_walks() -> None:
+def test_the_ground_truth_is_the_set_its_search_chose_priced_by_its_final_walks() -> None:
     ev = {"real_optimum": _set(24.0, 1.0), "expert": _set(29.0, 1.0), "zero": _set(32.0, 1.0),
           "sim_optimal": _set(31.0, 1.0), "mfes/0": _set(24.8, 1.0), "es_real/0": _set(23.5, 1.0),
           "refined_optimum": _set(23.9, 1.0)}
     runs = {("mfes", 0): {"real_trials": 25, "sim_trials": 125, "real_falls": 0, "sim_falls": 0, "trace": []}}
-    # the search chose the refined gains by all their walks (60: 23.7), though real-only ES's 30 final
-    # walks came out lower: the final walks alone are not what chooses, nor the figure
-    choice = {"set": "refined_optimum", "summary": {"n": 60, "mean": 23.7, "ci95": 0.6}}
+    # the search chose the refined gains by all their walks (60: 23.0), though real-only ES's 30 final
+    # walks came out lower: the final walks alone do not choose; they price, on every set's seeds
+    choice = {"set": "refined_optimum", "summary": {"n": 60, "mean": 23.0, "ci95": 0.6}}
     out = targets({"evaluation": ev, "ground_truth_choice": choice}, runs, dim=2)
-    assert out["ground_truth"] == "refined_optimum" and out["ground_truth_cost"] == 23.7
-    assert out["ground_truth_walks"] == 60 and out["ground_truth_ci95"] == 0.6
-    assert out["mfes"][0]["within_5pct_of_optimum"]  # 24.8 ≤ 1.05 · 23.7 = 24.885
-    assert out["most_possible_over_expert_pct"] == pytest.approx(100 * (1 - 23.7 / 29.0))
-    lower = dict(choice, summary={"n": 60, "mean": 23.5, "ci95": 0.6})
-    assert not targets({"evaluation": ev, "ground_truth_choice": lower}, runs, dim=2)["mfes"][0][
-        "within_5pct_of_optimum"]  # 24.8 > 24.675
+    assert out["ground_truth"] == "refined_optimum" and out["ground_truth_cost"] == 23.9
+    assert out["ground_truth_all_walks"] == 23.0 and out["ground_truth_ci95"] == 1.0
+    assert out["mfes"][0]["within_5pct_of_optimum"]  # 24.8 ≤ 1.05 · 23.9 = 25.095
+    assert out["most_possible_over_expert_pct"] == pytest.approx(100 * (1 - 23.9 / 29.0))
+    out = targets({"evaluation": ev, "ground_truth_choice": dict(choice, set="es_real/0")}, runs, dim=2)
+    assert out["ground_truth_cost"] == 23.5 and not out["mfes"][0]["within_5pct_of_optimum"]  # 24.8 > 24.675
 
 
 def test_the_harness_builds_the_optimizer_the_daemon_builds_from_the_same_study() -> None:

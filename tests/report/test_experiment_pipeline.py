@@ -83,9 +83,10 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     choice = second["ground_truth_choice"]
     assert choice["means"] == pytest.approx(means | {"refined_optimum": refined["walked"]["mean"]})
     assert choice["set"] == min(choice["means"], key=choice["means"].get)
-    # its figure is the mean of all its walks, final and selection
-    assert second["targets"]["ground_truth"] == choice["set"] and second["targets"]["ground_truth_walks"] == 5
-    assert second["targets"]["ground_truth_cost"] == pytest.approx(choice["means"][choice["set"]])
+    # chosen by all its walks, priced by its final walks: the seeds of every other set's figure
+    assert second["targets"]["ground_truth"] == choice["set"]
+    assert second["targets"]["ground_truth_cost"] == ev2[choice["set"]]["summary"]["mean"]
+    assert second["targets"]["ground_truth_all_walks"] == pytest.approx(choice["means"][choice["set"]])
     from simreal.report.experiment import SELECT_SEED0, walks
 
     expert = ev1["expert"]["params"]
