@@ -5,8 +5,8 @@ the ground truth: the set the experiment's ground-truth search chose (report/gro
 every set walked and of the refined optimum, each by its final walks and as many more on seeds of their
 own), or without that search the real grid's arg-min (an older experiment.json: the better of it and the
 refined optimum by their final walks). J̄_opt is the mean of its final walks, on the seeds of every other
-set's J̄: the walks of a seed are alike at nearby gains (the selection seeds' walks came out 0.2–0.4 below
-the final walks' at most sets near the 2D optimum), so a figure from other seeds would not compare.
+set's J̄: the walks of a seed are alike at nearby gains (at the eight best 2D sets the selection seeds'
+walks came out 0.4–0.7 below their final walks), so a figure from other seeds would not compare.
 - MF-ES within 5% of the real optimum:        J̄_mfes ≤ 1.05 J̄_opt
 - better than expert / transferred sim optimum by more than the CIs:   J̄_ref − J̄_mfes > c_ref + c_mfes
 - improvement over expert 1 − J̄_mfes/J̄_expert (aim ≥ 30%), beside the scenario's whole range
