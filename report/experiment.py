@@ -59,7 +59,7 @@ class ExperimentConfig:
     overrides: tuple[str, ...] = ()  # study keys set for this experiment, "KEY=VALUE" as `simreal run --set`
     refine_evals: int = 0  # Nelder–Mead evaluations refining the real optimum on the robot (0: the grid's)
     refine_walks: int = 8  # walks per refinement evaluation (common seeds)
-    refine_starts: int = 1  # refinements, from this many of the best sets (by their selection walks)
+    refine_starts: int = 3  # refinements, from this many of the best sets (by all their walks)
     select_walks: int = 30  # walks per set on the selection seeds that choose the ground truth
     reuse: str | None = None  # an experiment folder whose MF-ES runs are replayed as far as they agree
 

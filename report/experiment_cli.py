@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "seeds of their own (0: the grid's arg-min is the ground truth)")
     parser.add_argument("--refine-walks", type=int, default=8, help="walks per refinement evaluation (8)")
     parser.add_argument("--refine-starts", type=int, default=3, metavar="K",
-                        help="refinements from the K best sets by their selection walks (3)")
+                        help="refinements from the K best sets by all their walks, final and selection (3)")
     parser.add_argument("--select-walks", type=int, default=30, metavar="M",
                         help="walks per set that choose the ground truth, on seeds no other step uses (30)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
