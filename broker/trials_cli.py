@@ -114,7 +114,7 @@ def _finite(value: object) -> object:
 def export(records: list[TrialRecord], fmt: str) -> str:
     if fmt == "json":
         return strict_json([r.to_dict() for r in records])
-    names = sorted({k for r in records for k in r.params})
+    names = list(dict.fromkeys(k for r in records for k in r.params))  # the study's order: K_P before K_D
     comps = sorted({k for r in records for k in (r.components or {})})
     out = io.StringIO()
     writer = csv.writer(out)

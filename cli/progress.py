@@ -23,6 +23,14 @@ def _duration(seconds: float | None) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
 
 
+def _elapsed(snap: Snapshot) -> str:
+    """This process's time; a resumed study's time since its first trial beside it."""
+    text = _duration(snap.elapsed_s)
+    if snap.study_elapsed_s is not None:
+        text += f" (study {_duration(snap.study_elapsed_s)}, resumed)"
+    return text
+
+
 def _num(value: float | None, fmt: str = ".4g") -> str:
     return "-" if value is None else format(value, fmt)
 
@@ -30,7 +38,7 @@ def _num(value: float | None, fmt: str = ".4g") -> str:
 def render(snap: Snapshot) -> str:
     """The whole screen as text."""
     stopped = f"   STOPPED: {snap.stopped_by}" if snap.stopped_by else ""
-    lines = [f"simreal run: {snap.study}   elapsed {_duration(snap.elapsed_s)}   "
+    lines = [f"simreal run: {snap.study}   elapsed {_elapsed(snap)}   "
              f"remaining ≈ {_duration(snap.remaining_s)}{stopped}"]
     lines.append("trials      " + "".join(f"{s:>12}" for s in STATES) + f"{'falls':>8}")
     for fidelity in ("sim", "real"):
@@ -65,7 +73,7 @@ def one_line(snap: Snapshot) -> str:
     # an interrupted real trial holds the robot until an operator decides: the one line must say so
     operator = f" real interrupted {real['interrupted']}: {snap.robot_waiting or ''}" if real.get("interrupted") \
         else ""
-    return (f"[{_duration(snap.elapsed_s)}] it {snap.told} sim {sim.get('done', 0)}+{sim.get('running', 0)} "
+    return (f"[{_elapsed(snap)}] it {snap.told} sim {sim.get('done', 0)}+{sim.get('running', 0)} "
             f"real {real.get('done', 0)}+{real.get('running', 0)} falls {snap.falls.get('sim', 0)}/"
             f"{snap.falls.get('real', 0)} ΔH~{_num(snap.filtered, '.3g')}{best}{operator}"
             + (f" stopped: {snap.stopped_by}" if snap.stopped_by else ""))

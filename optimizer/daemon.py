@@ -152,10 +152,12 @@ class Snapshot:
     threshold: float
     max_iterations: int
     recommendation: dict[str, Any] | None
-    elapsed_s: float
+    elapsed_s: float  # this daemon process's
     remaining_s: float | None
     stopped_by: str | None = None
     robot_waiting: str | None = None  # why the robot is idle, when it is
+    # a resumed study's wall time since its first trial was queued (the ledger's clock); None if not resumed
+    study_elapsed_s: float | None = None
 
 
 @dataclass
@@ -190,6 +192,7 @@ class OptimizerDaemon:
     _told_times: list[float] = field(init=False, default_factory=list)
     _recommendation: dict[str, Any] | None = field(init=False, default=None)
     _started: float = field(init=False, default_factory=time.monotonic)
+    _first_created: float | None = field(init=False, default=None)  # a resumed study's first trial (Unix s)
     _robot_waiting: str | None = field(init=False, default=None)
     _no_safe_real_at: int | None = field(init=False, default=None)  # told count when no real point was safe
     _interrupted: set[str] = field(init=False, default_factory=set)
@@ -280,6 +283,7 @@ class OptimizerDaemon:
             else:
                 self._robot_failed(record)
         if records:
+            self._first_created = min(r.created for r in records)
             log.info("rebuilt %s from the ledger: %d told, %d pending", self.study.name, len(self.opt.told),
                      len(self._pending))
 
@@ -622,7 +626,8 @@ class OptimizerDaemon:
             filtered=term.filtered[-1] if term.filtered else None, threshold=term.threshold,
             max_iterations=term.max_iterations, recommendation=self.recommendation(),
             elapsed_s=time.monotonic() - self._started, remaining_s=self._estimate_remaining(),
-            stopped_by=stopped_by, robot_waiting=self._robot_waiting)
+            stopped_by=stopped_by, robot_waiting=self._robot_waiting,
+            study_elapsed_s=None if self._first_created is None else max(0.0, time.time() - self._first_created))
 
     def recommendation(self) -> dict[str, Any] | None:
         if not self.opt.told:
@@ -714,5 +719,8 @@ class OptimizerDaemon:
             "study": self.study.name, "stopped_by": snap.stopped_by, "iterations": snap.told,
             "trials": snap.counts, "falls": snap.falls, "recommendation": snap.recommendation,
             "filtered_delta_h": snap.filtered, "threshold": snap.threshold, "elapsed_s": round(snap.elapsed_s, 3),
+            # over restarts: from the first trial queued to now (with the time it stood still); this process alone
+            # without a restart
+            "study_elapsed_s": round(snap.elapsed_s if snap.study_elapsed_s is None else snap.study_elapsed_s, 3),
             "seed": self.seed, "refused_by_check": list(self._refused),
         }
