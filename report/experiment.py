@@ -423,6 +423,32 @@ def walk_sets(cfg: ExperimentConfig, sets: dict[str, dict], store: dict, log, se
         store[k] = {"params": sets[k], "walks": rows, "summary": _summary(rows)}
 
 
+def check_stored_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation: dict, path: Path, log) -> None:
+    """The fake robot must walk as it did when the stored final walks were made, or the figures would mix two
+    robots: the expert's stored walks are walked again, every one of them, and must come out the same (to 1e-9:
+    a change in the order of a sum moves a walk's cost in its last bits, ≤ 3e-15 of it, and nothing else).
+
+    All of them, not one: a change of the robot's stand-up (19 Dec 2026) changed 3 of the 30 walks of every
+    set, the same seeds in every set, and left the other 27 the same to the last digit."""
+    stored = evaluation.get("expert")
+    if not stored or stored["params"] != sets["expert"] or not stored["walks"]:
+        return
+    rows, jobs = stored["walks"], max(1, cfg.jobs)
+    cuts = [len(rows) * i // jobs for i in range(jobs + 1)]
+    chunks = [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
+    log(f"stored final walks: the expert's {len(rows)} walked again to check that the robot walks as it did")
+    again = [r for part in _pool_map(_walks_job, [("real", cfg.scenario, sets["expert"], EVAL_SEED0 + a, b - a)
+                                                  for a, b in chunks], cfg.jobs) for r in part]
+    changed = [k for k, (old, new) in enumerate(zip(rows, again))
+               if not math.isclose(old["cost"], new["cost"], rel_tol=1e-9) or old["fell"] != new["fell"]]
+    if changed:
+        k = changed[0]
+        raise ValueError(f"the fake robot walks differently from when {path} was made: {len(changed)} of the expert's "
+                         f"{len(rows)} walks changed (walk {k}: {rows[k]['cost']:.6g} then, {again[k]['cost']:.6g} "
+                         "now). Delete evaluation.json and grid_real.json to walk them again on this robot (the "
+                         "runs' trials are the old robot's: delete runs/ to make them again), or use another --out")
+
+
 def run_key(cfg: ExperimentConfig, method: str) -> dict:
     """The settings a cached run of `method` was made with. MF-ES's include the study overrides (`--set`);
     the baselines' do not: a variant of the MF-ES study is compared with the same baseline runs, which are
@@ -487,6 +513,7 @@ def run_experiment(cfg: ExperimentConfig, out: Path, log=print) -> dict:
         sets[f"{method}/{seed}"] = r["final"]
     path = out / "evaluation.json"
     evaluation = json.loads(path.read_text()) if path.is_file() else {}
+    check_stored_walks(cfg, sets, evaluation, path, log)
     _final_walks(cfg, sets, evaluation, log)
     refined, choice = None, None
     if cfg.refine_evals > 0:

@@ -102,6 +102,16 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     assert walks("real", "ankle2d", expert["params"], EVAL_SEED0 + 2, 1)[0]["cost"] == pytest.approx(
         expert["walks"][2]["cost"])
 
+    # stored walks the robot no longer walks (its code changed since) are refused, not mixed with new ones: the
+    # second run above walked the expert's two stored walks again and went on; one changed here stops the third,
+    # which leaves the stored walks as they were
+    stored = json.loads((tmp_path / "evaluation.json").read_text())
+    stored["expert"]["walks"][1]["cost"] += 0.5
+    (tmp_path / "evaluation.json").write_text(json.dumps(stored))
+    with pytest.raises(ValueError, match=r"walks differently .* 1 of the expert's 3 walks changed \(walk 1:"):
+        run_experiment(more, tmp_path, log=lambda _: None)
+    assert json.loads((tmp_path / "evaluation.json").read_text()) == stored
+
 
 def test_experiment_cli_refuses_a_bad_override(tmp_path, capsys) -> None:
     assert experiment_main(["ankle2d", "--out", str(tmp_path), "--set", "safety.confidence=-1"]) == 2
