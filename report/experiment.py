@@ -40,6 +40,11 @@ GRID_SEED0 = 500_000
 SELECT_SEED0 = 1_100_000  # the ground truth's choice (report/ground_truth.py): no other step walks these
 
 
+class CachedResultsError(ValueError):
+    """Results cached in the output folder that are not this experiment's: made with other settings, or by a
+    robot that walks differently now. The command line says so and what to delete (exit 2), not a traceback."""
+
+
 @dataclass(frozen=True)
 class ExperimentConfig:
     scenario: str = "ankle2d"
@@ -429,11 +434,12 @@ def check_stored_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation:
     a change in the order of a sum moves a walk's cost in its last bits, ≤ 3e-15 of it, and nothing else).
 
     All of them, not one: a change of the robot's stand-up (19 Dec 2026) changed 3 of the 30 walks of every
-    set, the same seeds in every set, and left the other 27 the same to the last digit."""
+    set, the same seeds in every set, and the other 27 the same but in their last bits."""
     stored = evaluation.get("expert")
     if not stored or stored["params"] != sets["expert"] or not stored["walks"]:
         return
-    rows, jobs = stored["walks"], max(1, cfg.jobs)
+    rows = stored["walks"]
+    jobs = max(1, min(cfg.jobs, len(rows) // 5))  # a few walks: here, not worth a process pool's start
     cuts = [len(rows) * i // jobs for i in range(jobs + 1)]
     chunks = [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
     log(f"stored final walks: the expert's {len(rows)} walked again to check that the robot walks as it did")
@@ -443,7 +449,7 @@ def check_stored_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation:
                if not math.isclose(old["cost"], new["cost"], rel_tol=1e-9) or old["fell"] != new["fell"]]
     if changed:
         k = changed[0]
-        raise ValueError(f"the fake robot walks differently from when {path} was made: {len(changed)} of the expert's "
+        raise CachedResultsError(f"the fake robot walks differently from when {path} was made: {len(changed)} of the expert's "
                          f"{len(rows)} walks changed (walk {k}: {rows[k]['cost']:.6g} then, {again[k]['cost']:.6g} "
                          "now). Delete evaluation.json and grid_real.json to walk them again on this robot (the "
                          "runs' trials are the old robot's: delete runs/ to make them again), or use another --out")
@@ -477,7 +483,7 @@ def cached_run(path: Path, key: dict, log=print) -> dict | None:
         log(f"  {path.name}: no settings recorded (an older run); used as it is")
     elif stored != now:
         changed = ", ".join(f"{k} {stored.get(k)!r}, now {v!r}" for k, v in now.items() if stored.get(k) != v)
-        raise ValueError(f"{path} was made with other settings ({changed}): delete it (and its entry in "
+        raise CachedResultsError(f"{path} was made with other settings ({changed}): delete it (and its entry in "
                          "evaluation.json) or use another --out")
     return run
 

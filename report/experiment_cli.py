@@ -53,7 +53,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from simreal.report.experiment import ExperimentConfig, run_experiment
+    from simreal.report.experiment import CachedResultsError, ExperimentConfig, run_experiment
 
     methods = tuple(m for m in args.methods.split(",") if m)
     unknown = sorted(set(methods) - {"mfes", "es_real", "random"})
@@ -94,7 +94,11 @@ def run(args: argparse.Namespace) -> int:
                            refine_starts=args.refine_starts, select_walks=args.select_walks,
                            reuse=str(args.reuse) if args.reuse is not None else None)
     out = args.out or Path("runs") / f"experiment-{args.scenario}"
-    result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    try:
+        result = run_experiment(cfg, out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
+    except CachedResultsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(result["targets"], indent=1))
     print(f"results: {out / 'experiment.json'}; figures: {', '.join(result['figures'])}", file=sys.stderr)
     return 0

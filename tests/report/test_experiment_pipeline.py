@@ -16,7 +16,7 @@ TOY = dict(scenario="ankle2d", seeds=(0,), grid=2, grid_repeats=1, sim_repeats=1
 
 
 @pytest.mark.slow
-def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None:
+def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path, capsys) -> None:
     cfg = ExperimentConfig(**TOY, eval_walks=2, overrides=("safety.confidence=3.5", "safety.step=0.05"))
     first = run_experiment(cfg, tmp_path, log=lambda _: None)
     assert first["prior"]["safety"]["safe_confidence"] == 3.5 and first["prior"]["safety"]["safe_step"] == 0.05
@@ -108,8 +108,17 @@ def test_toy_experiment_runs_keeps_walks_and_applies_overrides(tmp_path) -> None
     stored = json.loads((tmp_path / "evaluation.json").read_text())
     stored["expert"]["walks"][1]["cost"] += 0.5
     (tmp_path / "evaluation.json").write_text(json.dumps(stored))
-    with pytest.raises(ValueError, match=r"walks differently .* 1 of the expert's 3 walks changed \(walk 1:"):
-        run_experiment(more, tmp_path, log=lambda _: None)
+    # (on the command line, with the flags of that run: an error that says what to delete, exit 2, no traceback)
+    flags = ["--seeds", "1", "--grid", "2", "--grid-repeats", "1", "--sim-repeats", "1", "--max-iterations", "3",
+             "--min-iterations", "1", "--max-real", "1", "--es-real-trials", "1", "--random-trials", "1",
+             "--walks", "3", "--jobs", "2", "--refine", "3", "--refine-walks", "2", "--refine-starts", "2",
+             "--select-walks", "2", "--set", "safety.confidence=3.5", "--set", "safety.step=0.05"]
+    capsys.readouterr()
+    assert experiment_main(["ankle2d", "--out", str(tmp_path), *flags]) == 2
+    err = capsys.readouterr().err
+    assert "error: the fake robot walks differently" in err and "1 of the expert's 3 walks changed (walk 1:" in err
+    assert "Delete evaluation.json" in err
+    assert "Traceback" not in err
     assert json.loads((tmp_path / "evaluation.json").read_text()) == stored
 
 

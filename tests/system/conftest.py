@@ -21,4 +21,7 @@ def broker(tmp_path):
         if proc.is_alive():
             proc.kill()
             proc.join()
-    stop(env["procs"])
+    # the workers before their broker, as `simreal run` stops them: a robot worker stopped with its broker gone
+    # keeps re-delivering a walked result for 10 s (REAL_RESULT_PATIENCE) and was killed after stop()'s 5 s
+    stop(env["procs"][1:])
+    stop(env["procs"][:1])
