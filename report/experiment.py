@@ -431,28 +431,27 @@ def walk_sets(cfg: ExperimentConfig, sets: dict[str, dict], store: dict, log, se
 def check_stored_walks(cfg: ExperimentConfig, sets: dict[str, dict], evaluation: dict, path: Path, log) -> None:
     """The fake robot must walk as it did when the stored final walks were made, or the figures would mix two
     robots: the expert's stored walks are walked again, every one of them, and must come out the same (to 1e-9:
-    a change in the order of a sum moves a walk's cost in its last bits, ≤ 3e-15 of it, and nothing else).
+    rounding may move a walk's cost in its last bits, ≤ 3e-15 of it).
 
     All of them, not one: a change of the robot's stand-up (19 Dec 2026) changed 3 of the 30 walks of every
-    set, the same seeds in every set, and the other 27 the same but in their last bits."""
+    set, the same seeds in every set, and the other 27 only in their last bits."""
     stored = evaluation.get("expert")
     if not stored or stored["params"] != sets["expert"] or not stored["walks"]:
         return
     rows = stored["walks"]
-    jobs = max(1, min(cfg.jobs, len(rows) // 5))  # a few walks: here, not worth a process pool's start
-    cuts = [len(rows) * i // jobs for i in range(jobs + 1)]
-    chunks = [(a, b) for a, b in zip(cuts, cuts[1:]) if b > a]
     log(f"stored final walks: the expert's {len(rows)} walked again to check that the robot walks as it did")
-    again = [r for part in _pool_map(_walks_job, [("real", cfg.scenario, sets["expert"], EVAL_SEED0 + a, b - a)
-                                                  for a, b in chunks], cfg.jobs) for r in part]
+    jobs = [("real", cfg.scenario, sets["expert"], EVAL_SEED0 + k, 1) for k in range(len(rows))]
+    # a few walks are walked here: a process pool's start would cost more than it saves
+    again = [r for [r] in _pool_map(_walks_job, jobs, cfg.jobs if len(rows) >= 5 else 1)]
     changed = [k for k, (old, new) in enumerate(zip(rows, again))
                if not math.isclose(old["cost"], new["cost"], rel_tol=1e-9) or old["fell"] != new["fell"]]
     if changed:
         k = changed[0]
-        raise CachedResultsError(f"the fake robot walks differently from when {path} was made: {len(changed)} of the expert's "
-                         f"{len(rows)} walks changed (walk {k}: {rows[k]['cost']:.6g} then, {again[k]['cost']:.6g} "
-                         "now). Delete evaluation.json and grid_real.json to walk them again on this robot (the "
-                         "runs' trials are the old robot's: delete runs/ to make them again), or use another --out")
+        raise CachedResultsError(
+            f"the fake robot walks differently from when {path} was made: {len(changed)} of the expert's "
+            f"{len(rows)} walks changed (walk {k}: {rows[k]['cost']:.6g} then, {again[k]['cost']:.6g} now). "
+            "Delete evaluation.json and grid_real.json to walk them again on this robot (the runs' trials are "
+            "the old robot's: delete runs/ to make them again), or use another --out")
 
 
 def run_key(cfg: ExperimentConfig, method: str) -> dict:
@@ -483,8 +482,8 @@ def cached_run(path: Path, key: dict, log=print) -> dict | None:
         log(f"  {path.name}: no settings recorded (an older run); used as it is")
     elif stored != now:
         changed = ", ".join(f"{k} {stored.get(k)!r}, now {v!r}" for k, v in now.items() if stored.get(k) != v)
-        raise CachedResultsError(f"{path} was made with other settings ({changed}): delete it (and its entry in "
-                         "evaluation.json) or use another --out")
+        raise CachedResultsError(f"{path} was made with other settings ({changed}): delete it (and its entry "
+                                 "in evaluation.json) or use another --out")
     return run
 
 
